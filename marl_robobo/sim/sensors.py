@@ -1,0 +1,99 @@
+"""IR response models: from distances along the rays of a fan to a Robobo-like reading.
+
+Two models:
+
+- ``simulation``: what the CoppeliaSim and Gazebo Robobo models report, a sum over the fan's
+  rays of ``0.1288 * d ** -1.7887`` (d in metres) for every ray that hits within range.
+- ``hardware``: a curve fitted to readings of a real Robobo (``data/FrontC_readings_*.txt``,
+  a public data set): each sensor's idle floor plus ``a * d ** -b`` of the nearest hit, rounded
+  to an integer as the robot reports it.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+
+from marl_robobo.sim.geometry import IR_NAMES, IR_SENSORS
+from marl_robobo.sim.raycast import cast_ir
+
+SIM_GAIN = 0.1288
+SIM_EXPONENT = 1.7887
+MIN_DISTANCE = 0.01  # m: closer hits read as this, which keeps the response finite
+COPPELIASIM_RAYS = 16  # rays in the CoppeliaSim proximity sensor that produced the data set
+
+
+def read_reference(name: str) -> np.ndarray:
+    """One of the shipped IR data files as an (n, 8) array, sensors in IR_NAMES order."""
+    text = resources.files("marl_robobo.sim").joinpath("data", name).read_text()
+    return np.array([ast.literal_eval(line) for line in text.splitlines() if line.strip()], dtype=float)
+
+
+@dataclass(frozen=True)
+class HardwareCurve:
+    """reading = floor[sensor] + gain * d ** -exponent, the fit to a real robot's readings.
+
+    Readings saturate at ``peak``, the largest value in the hardware recordings (contact).
+    """
+
+    floor: np.ndarray  # (8,) idle readings, no obstacle in range
+    gain: float
+    exponent: float
+    peak: float
+
+    def __call__(self, nearest: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        d = np.maximum(nearest, MIN_DISTANCE)
+        return np.rint(np.minimum(self.floor + np.where(hit, self.gain * d**-self.exponent, 0.0), self.peak))
+
+
+@functools.cache
+def hardware_curve() -> HardwareCurve:
+    """Fit the hardware response to the paired approach recordings of FrontC.
+
+    The simulated recording gives the distance of each line (inverting the CoppeliaSim
+    response, all 16 rays on a head-on wall); the hardware recording gives the reading at
+    that distance. Lines whose hardware reading stands clear of the idle floor are fitted in
+    log-log space.
+    """
+    sim = read_reference("FrontC_readings_simulation.txt")[:, IR_NAMES.index("FrontC")]
+    hw_all = read_reference("FrontC_readings_hardware.txt")
+    hw = hw_all[:, IR_NAMES.index("FrontC")]
+    floor = hw_all[0].copy()
+    seen = sim > 1.0
+    distance = (sim[seen] / (COPPELIASIM_RAYS * SIM_GAIN)) ** (-1.0 / SIM_EXPONENT)
+    excess = hw[seen] - floor[IR_NAMES.index("FrontC")]
+    usable = excess > 5.0
+    slope, intercept = np.polyfit(np.log(distance[usable]), np.log(excess[usable]), 1)
+    peak = max(hw_all.max(), read_reference("BackC_readings_hardware.txt").max())
+    return HardwareCurve(floor=floor, gain=float(np.exp(intercept)), exponent=float(-slope), peak=float(peak))
+
+
+def ir_readings(poses: np.ndarray, scene, spec) -> tuple[np.ndarray, np.ndarray]:
+    """Readings (N, 8) and nearest distances (N, 8, m; inf where nothing is in range).
+
+    ``scene`` holds the ray-casting arrays of a world (see :mod:`marl_robobo.sim.raycast`);
+    ``spec`` is the scenario's IR record.
+    """
+    n = poses.shape[0]
+    readings, nearest = np.empty((n, len(IR_SENSORS))), np.empty((n, len(IR_SENSORS)))
+    cast_ir(
+        poses, scene.robot_obj, IR_POSES, fan_offsets(spec), spec.range, SIM_GAIN, SIM_EXPONENT, MIN_DISTANCE,
+        scene.edges, scene.edge_obj, scene.circles, scene.circle_obj, scene.obj_ir, scene.obj_active, readings, nearest,
+    )  # fmt: skip
+    if spec.response == "hardware":
+        readings = hardware_curve()(nearest, np.isfinite(nearest))
+    return readings, nearest
+
+
+@functools.cache
+def fan_offsets(spec) -> np.ndarray:
+    """Ray directions of a sensor's fan, relative to its axis."""
+    return np.linspace(-spec.fan / 2, spec.fan / 2, spec.fan_rays) if spec.fan_rays > 1 else np.zeros(1)
+
+
+#: x, y, yaw of each sensor in the robot frame.
+IR_POSES = np.array([[s.x, s.y, s.yaw] for s in IR_SENSORS])

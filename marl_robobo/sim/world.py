@@ -1,0 +1,270 @@
+"""The simulated world: a pymunk space holding an arena, obstacles, food and Robobos.
+
+A fresh :class:`pymunk.Space` is built at every :meth:`World.reset`, from the scenario and one
+random generator made from the seed; everything that draws (start poses, food, sensor noise)
+draws from that generator, so one seed gives one run, bit for bit. A control step holds each
+robot's wheel commands for ``physics.control_step`` seconds, in fixed physics substeps.
+Collision callbacks only record what touched what; effects (food disappearing) are applied
+after each substep.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import pymunk
+
+from marl_robobo.sim import geometry, placement, raycast, sensors
+from marl_robobo.sim.camera import Camera
+from marl_robobo.sim.robot import Robot, wheel_speed
+from marl_robobo.sim.scenario import COLOURS, Scenario
+from marl_robobo.sim.vision import Blob, BlobDetector
+
+# Collision types, in one place.
+ROBOT, WALL, OBSTACLE, FOOD = 1, 2, 3, 4
+_KIND_NAMES = {WALL: "wall", OBSTACLE: "obstacle", ROBOT: "robot"}
+_COLLISION_SLOP = 0.0005  # m of allowed overlap; pymunk's default (0.1) assumes pixel units
+
+
+@dataclass
+class StepEvents:
+    """What happened during the last control step."""
+
+    contacts: list[set[str]]  # per robot: kinds it touched at any time ("wall", "obstacle", "robot")
+    robot_contacts: set[tuple[int, int]] = field(default_factory=set)  # robot index pairs, low first
+    food_eaten: list[tuple[int, int]] = field(default_factory=list)  # (robot index, food index)
+
+
+class IRReading(NamedTuple):
+    readings: np.ndarray  # (N, 8) Robobo-like values, sensors in geometry.IR_NAMES order
+    distances: np.ndarray  # (N, 8) m to the nearest hit, inf where nothing is in range
+
+
+class World:
+    """A scenario brought to life. Call :meth:`reset` before stepping."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None):
+        self.scenario = scenario
+        self._check_time_step()
+        self.robots: list[Robot] = []
+        self.rng = np.random.default_rng(seed)
+        self.camera = Camera(scenario.camera, COLOURS[scenario.arena.floor_colour])
+        self.time = 0.0
+        self.steps = 0
+        self.events = StepEvents([])
+
+    def _check_time_step(self) -> None:
+        sc = self.scenario
+        top = abs(wheel_speed(100, sc.drive)) * max(sc.drive.left_gain, sc.drive.right_gain)
+        # The fastest-moving point of a robot is a corner while it spins in place.
+        corner_speed = max(top, 2 * top * geometry.ROBOT_RADIUS / geometry.WHEEL_SEPARATION, 1e-9)
+        thinnest = min([sc.arena.wall_thickness, *(w.thickness for w in sc.maze)])
+        if corner_speed * sc.physics.dt > thinnest / 2:
+            raise ValueError(
+                f"{sc.source}: physics.dt: expected a time step under {thinnest / 2 / corner_speed:.4f} s, so that "
+                f"no part of a robot at top speed ({corner_speed:.2f} m/s at a corner) moves more than half the "
+                f"thinnest wall ({thinnest} m) per substep"
+            )
+
+    # ------------------------------------------------------------------ building
+
+    def reset(self, seed: int | None = None) -> None:
+        """Build a fresh space; with a seed, start a new random generator from it."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        sc = self.scenario
+        self.space = pymunk.Space()
+        self.space.collision_slop = _COLLISION_SLOP
+        self.space.iterations = 10
+        self.time, self.steps = 0.0, 0
+        self._shape_robot: dict[pymunk.Shape, int] = {}
+        self._shape_food: dict[pymunk.Shape, int] = {}
+        self._food_shapes: list[pymunk.Shape] = []
+        scene = self.scene = raycast.Scene()
+
+        def add_polygon(corners: np.ndarray, kind: int, colour: str, height: float) -> None:
+            shape = pymunk.Poly(self.space.static_body, corners.tolist())
+            shape.collision_type = kind
+            shape.friction = 0.6
+            self.space.add(shape)
+            scene.add_polygon(corners, COLOURS[colour], height)
+
+        arena = sc.arena
+        w, length, t = arena.width, arena.length, arena.wall_thickness
+        for cx, cy, bw, bl in (
+            (-t / 2, length / 2, t, length + 2 * t),
+            (w + t / 2, length / 2, t, length + 2 * t),
+            (w / 2, -t / 2, w + 2 * t, t),
+            (w / 2, length + t / 2, w + 2 * t, t),
+        ):
+            add_polygon(geometry.box_corners(cx, cy, bw, bl, 0.0), WALL, arena.wall_colour, arena.wall_height)
+        for box in sc.boxes:
+            add_polygon(geometry.spec_outline(box), OBSTACLE, box.colour, box.height)
+        for wall in sc.maze:
+            add_polygon(geometry.spec_outline(wall), WALL, wall.colour, wall.height)
+        for cyl in sc.cylinders:
+            shape = pymunk.Circle(self.space.static_body, cyl.radius, (cyl.x, cyl.y))
+            shape.collision_type, shape.friction = OBSTACLE, 0.6
+            self.space.add(shape)
+            scene.add_circle(cyl.x, cyl.y, cyl.radius, COLOURS[cyl.colour], cyl.height)
+
+        poses = placement.robot_poses(sc, self.rng)
+        self.food_positions = placement.food_positions(sc, self.rng, poses)
+        self._food_obj = []
+        for i, (fx, fy) in enumerate(self.food_positions):
+            shape = pymunk.Circle(self.space.static_body, sc.food.radius, (fx, fy))
+            shape.collision_type, shape.sensor = FOOD, True
+            self.space.add(shape)
+            self._shape_food[shape] = i
+            self._food_shapes.append(shape)
+            food = sc.food
+            self._food_obj.append(scene.add_circle(fx, fy, food.radius, COLOURS[food.colour], food.height, food.ir_visible))
+        self.food_active = np.ones(len(self.food_positions), dtype=np.bool_)
+
+        self.robots = []
+        for i, (spec, pose) in enumerate(zip(sc.robots, poses)):
+            robot = Robot(i, spec.name, spec.colour, spec.role, sc.drive, sc.physics.robot_mass)
+            robot.shape.collision_type = ROBOT
+            robot.add_to(self.space, pose)
+            self._shape_robot[robot.shape] = i
+            self.robots.append(robot)
+        scene.finish([COLOURS[r.colour] for r in sc.robots], geometry.ROBOT_HEIGHT, geometry.ROBOT_CORNERS)
+        self._pose_buffer = np.empty((len(self.robots), 3))
+
+        # Touches are counted as they begin and end, so that no Python runs while a contact
+        # merely persists; a step's contacts are those held at its start plus those begun in it.
+        self._touching: list[dict[str, int]] = [{} for _ in self.robots]
+        self._touching_pairs: dict[tuple[int, int], int] = {}
+        for other in (WALL, OBSTACLE):
+            self.space.on_collision(ROBOT, other, begin=self._on_touch, separate=self._on_release)
+        self.space.on_collision(ROBOT, ROBOT, begin=self._on_robots, separate=self._on_robots_release)
+        self.space.on_collision(ROBOT, FOOD, begin=self._on_food)
+        self._pending_food: list[tuple[int, int]] = []  # filled by the callback, emptied after each substep
+        self.events = StepEvents([set() for _ in self.robots])
+        self._invalidate()
+
+    # ------------------------------------------------------------------ collisions (record only)
+
+    def _on_touch(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        robot_shape, other = arbiter.shapes
+        robot, kind = self._shape_robot[robot_shape], _KIND_NAMES[other.collision_type]
+        self._touching[robot][kind] = self._touching[robot].get(kind, 0) + 1
+        self.events.contacts[robot].add(kind)
+
+    def _on_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        if arbiter.is_removal:  # the space is being torn down
+            return
+        robot_shape, other = arbiter.shapes
+        self._touching[self._shape_robot[robot_shape]][_KIND_NAMES[other.collision_type]] -= 1
+
+    def _robot_pair(self, arbiter: pymunk.Arbiter) -> tuple[int, int]:
+        a, b = (self._shape_robot[s] for s in arbiter.shapes)
+        return min(a, b), max(a, b)
+
+    def _on_robots(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        pair = self._robot_pair(arbiter)
+        self._touching_pairs[pair] = self._touching_pairs.get(pair, 0) + 1
+        for robot in pair:
+            self.events.contacts[robot].add("robot")
+        self.events.robot_contacts.add(pair)
+
+    def _on_robots_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        if arbiter.is_removal:
+            return
+        self._touching_pairs[self._robot_pair(arbiter)] -= 1
+
+    def _on_food(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        robot_shape, food_shape = arbiter.shapes
+        food = self._shape_food[food_shape]
+        if self.food_active[food] and all(f != food for _, f in self._pending_food):
+            self._pending_food.append((self._shape_robot[robot_shape], food))
+
+    # ------------------------------------------------------------------ stepping
+
+    def robot(self, name_or_index: str | int) -> Robot:
+        if isinstance(name_or_index, str):
+            for robot in self.robots:
+                if robot.name == name_or_index:
+                    return robot
+            raise KeyError(f"no robot named {name_or_index!r}; robots are {[r.name for r in self.robots]}")
+        return self.robots[name_or_index]
+
+    def set_wheels(self, robot: str | int, left: float, right: float) -> None:
+        self.robot(robot).set_wheels(left, right)
+
+    def step(self, duration: float | None = None) -> StepEvents:
+        """Advance by one control step (or ``duration`` seconds) with the wheel commands held."""
+        physics = self.scenario.physics
+        substeps = physics.substeps if duration is None else max(1, round(duration / physics.dt))
+        self.events = StepEvents(
+            [{kind for kind, n in touching.items() if n > 0} for touching in self._touching],
+            {pair for pair, n in self._touching_pairs.items() if n > 0},
+        )
+        for robot in self.robots:
+            robot.aim()
+        space, dt = self.space, physics.dt
+        for _ in range(substeps):
+            space.step(dt)
+            if self._pending_food:
+                for robot_index, food in self._pending_food:
+                    self._eat(robot_index, food)
+                self._pending_food.clear()
+        self.time += substeps * dt
+        self.steps += 1
+        self._invalidate()
+        return self.events
+
+    def _eat(self, robot_index: int, food: int) -> None:
+        self.food_active[food] = False
+        self.scene.obj_active[self._food_obj[food]] = False
+        self.space.remove(self._food_shapes[food])
+        self.events.food_eaten.append((robot_index, food))
+
+    # ------------------------------------------------------------------ sensing (cached per step)
+
+    def _invalidate(self) -> None:
+        self._poses: np.ndarray | None = None
+        self._ir: IRReading | None = None
+        self._frames: np.ndarray | None = None
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(N, 3) x, y, heading of every robot."""
+        if self._poses is None:
+            poses = self._pose_buffer
+            for i, robot in enumerate(self.robots):
+                (poses[i, 0], poses[i, 1]), poses[i, 2] = robot.body.position, robot.body.angle
+            self._poses = poses.copy()
+            self.scene.place_robots(self._poses)
+        return self._poses
+
+    def ir(self) -> IRReading:
+        """Readings and distances of every robot's eight IR sensors."""
+        if self._ir is None:
+            spec = self.scenario.ir
+            readings, nearest = sensors.ir_readings(self.poses, self.scene, spec)
+            if spec.noise_std > 0:
+                readings = np.maximum(readings + self.rng.normal(0.0, spec.noise_std, readings.shape), 0.0)
+            self._ir = IRReading(readings, nearest)
+        return self._ir
+
+    def camera_frames(self) -> np.ndarray:
+        """(N, H, W, 3) BGR frames of every robot's phone camera, rendered on demand."""
+        if self._frames is None:
+            frames = self.camera.render(self.poses, self.scene)
+            self._frames = frames
+        return self._frames
+
+    def camera_frame(self, robot: str | int) -> np.ndarray:
+        return self.camera_frames()[self.robot(robot).index]
+
+    def blobs(self, robot: str | int, detector: BlobDetector) -> dict[str, Blob | None]:
+        """The largest blob of each of the detector's colours in one robot's camera frame."""
+        return detector.detect(self.camera_frame(robot))
+
+    @property
+    def food_left(self) -> int:
+        return int(self.food_active.sum())
