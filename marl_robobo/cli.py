@@ -52,6 +52,158 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
     click.echo(f"wrote {path} ({len(frames)} frames; wanderer level {level}: {WANDERER_LEVELS[level]})")
 
 
+@main.command()
+@click.argument("protocol")
+@click.option("--seed", "seeds", type=int, multiple=True, help="Seed of a run; repeat for several. Default: --seeds.")
+@click.option("--seeds", "n_seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1, when no --seed is given.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True)
+@click.option("--epochs", type=click.IntRange(1), help="Cut every stage to this many epochs.")
+@click.option("--steps", type=click.IntRange(1), help="Cut every epoch to this many steps.")
+@click.option("--fresh", is_flag=True, help="Start again instead of resuming an interrupted run.")
+@click.option("--evaluate/--no-evaluate", default=True, show_default=True, help="Evaluate the greedy policy afterwards.")
+def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
+    """Train a Q-table with PROTOCOL (a built-in name or a .toml file), one run per seed.
+
+    Each run goes to OUT/<protocol>__seed<N>/ (config, per-epoch metrics.csv, q_table.json);
+    an interrupted run resumes from its last completed epoch. With --evaluate, the greedy
+    policy is then run on the protocol's evaluation scenarios, beside the random and
+    Braitenberg baselines, into OUT/<protocol>__evaluation.csv.
+    """
+    from marl_robobo import training
+
+    spec = _load_protocol(protocol)
+    if epochs or steps:
+        spec = spec.scaled(epochs, steps)
+    runs = []
+    for seed in seeds or range(n_seeds):
+        run_dir = out / f"{spec.name}__seed{seed}"
+        metrics = training.train(spec, seed, run_dir, resume=not fresh)
+        last = metrics.iloc[-1]
+        click.echo(f"{run_dir}: {len(metrics)} epochs, last cumulative reward {last.cumulative_reward:.1f}")
+        runs.append((seed, run_dir))
+    if evaluate and spec.evaluation.scenarios:
+        table = _evaluate_runs(spec, runs, steps)
+        path = out / f"{spec.name}__evaluation.csv"
+        table.to_csv(path, index=False)
+        click.echo(_summary(table).to_string())
+        click.echo(f"wrote {path}")
+
+
+def _evaluate_runs(spec, runs, steps=None):
+    import pandas as pd
+
+    from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, TablePolicy, evaluate
+    from marl_robobo.learning import QTable
+
+    ev = spec.evaluation
+    steps = steps or ev.steps
+    frames = []
+    jobs = [(seed, TablePolicy(QTable.load(run_dir / "q_table.json"))) for seed, run_dir in runs]
+    jobs += [(seed, baseline) for seed, _ in runs for baseline in (RandomPolicy(), BraitenbergPolicy())]
+    for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False):
+        for seed, policy in jobs:
+            frames.append(evaluate(policy, spec.task, scenario, ev.episodes, steps, seed=1000 + seed, env_options=spec.env))
+    return pd.concat(frames, ignore_index=True)
+
+
+def _summary(table):
+    columns = ["cumulative_reward", "crashes", "contact_steps", "ir_near_max", "bad_decisions", "coverage"]
+    if table["food_collected"].sum():
+        columns = ["cumulative_reward", "crashes", "food_collected", "steps_to_all_food", "steps_per_food"]
+    return table.groupby(["scenario", "policy"])[columns].median().round(3)
+
+
+@main.command()
+@click.argument("task", type=click.Choice(["obstacle_avoidance", "foraging"]))
+@click.option("--table", "table_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), help="A saved Q-table.")
+@click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
+@click.option("--scenario", required=True, help="Scenario name or .toml file, trained on or not.")
+@click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
+@click.option("--steps", type=click.IntRange(1), default=1000, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
+def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_options, out):
+    """Run the greedy policy of a saved table, or a baseline, for some episodes of TASK."""
+    from marl_robobo.evaluation import evaluate as run
+    from marl_robobo.learning import QTableMismatch
+
+    chosen = _policy(policy, table_path)
+    try:
+        table = run(chosen, task, _load(scenario), episodes, steps, seed, _env_options(env_options))
+    except QTableMismatch as err:
+        raise click.UsageError(str(err)) from None
+    click.echo(_summary(table).to_string())
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(out, index=False)
+        click.echo(f"wrote {out}")
+
+
+@main.command()
+@click.argument("task", type=click.Choice(["obstacle_avoidance", "foraging"]))
+@click.option("--table", "table_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
+@click.option("--scenario", required=True)
+@click.option("--steps", type=click.IntRange(1), default=200, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment.")
+@click.option("--size", default=360, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/agent.gif"), show_default=True)
+def render(task, table_path, policy, scenario, steps, seed, env_options, size, out):
+    """Save a GIF (or MP4) of a policy driving TASK: top-down view and camera frame."""
+    import numpy as np
+
+    from marl_robobo.training import ENVS
+
+    chosen = _policy(policy, table_path)
+    env = ENVS[task](scenario=_load(scenario), max_steps=steps, render_mode="rgb_array", render_size=size,
+                     **_env_options(env_options))  # fmt: skip
+    chosen.check(env)
+    rng = np.random.default_rng(seed)
+    state, info = env.reset(seed=seed)
+    frames = [env.render()]
+    for _ in tqdm(range(steps), desc=f"render {task}", unit="step", leave=False):
+        state, _, terminated, truncated, info = env.step(chosen.act(state, info, rng))
+        frames.append(env.render())
+        if terminated or truncated:
+            break
+    click.echo(f"wrote {save_video(frames, out, env.metadata['render_fps'])} ({len(frames)} frames)")
+
+
+def _policy(name: str, table_path: Path | None):
+    from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, TablePolicy
+    from marl_robobo.learning import QTable
+
+    if name == "learned":
+        if table_path is None:
+            raise click.UsageError("--policy learned needs --table PATH (a q_table.json written by `train`)")
+        return TablePolicy(QTable.load(table_path))
+    return RandomPolicy() if name == "random" else BraitenbergPolicy()
+
+
+def _env_options(pairs) -> dict:
+    options = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise click.BadParameter(f"expected KEY=VALUE, got {pair!r}", param_hint="--env-option")
+        try:
+            options[key] = float(value)
+        except ValueError:
+            options[key] = value
+    return options
+
+
+def _load_protocol(protocol: str):
+    from marl_robobo.training import load_protocol
+
+    try:
+        return load_protocol(protocol)
+    except (KeyError, FileNotFoundError, ValueError) as err:
+        raise click.BadParameter(str(err).strip("'\""), param_hint="PROTOCOL") from None
+
+
 def _load(scenario: str):
     try:
         return load_scenario(scenario)

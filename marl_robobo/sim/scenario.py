@@ -284,11 +284,16 @@ def _convert(tp, value, source: str, key: str):
             raise ScenarioError(source, key, "an array of tables", value)
         return tuple(_convert(item, v, source, f"{key}[{i}]") for i, v in enumerate(value))
     if dataclasses.is_dataclass(tp):
-        return _build(tp, value, source, key)
+        return parse_record(tp, value, source, key)
     raise TypeError(f"unsupported field type {tp!r}")  # a programming error, not a user one
 
 
-def _build(cls, table, source: str, prefix: str):
+def parse_record(cls, table, source: str, prefix: str = ""):
+    """Build the frozen dataclass ``cls`` from a TOML table, checking every key and value.
+
+    Fields typed float, int, bool, str, Literal, a nested dataclass, a tuple of dataclasses or
+    dict are understood; ``min`` in a field's metadata bounds it from below.
+    """
     if not isinstance(table, dict):
         raise ScenarioError(source, prefix or "<top level>", "a table", table)
     hints = typing.get_type_hints(cls)
@@ -350,7 +355,7 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(source, "<file>", "valid TOML", str(err)) from None
-    scenario = dataclasses.replace(_build(Scenario, table, source, ""), source=source)
+    scenario = dataclasses.replace(parse_record(Scenario, table, source, ""), source=source)
     _check_geometry(scenario)
     if scenario.food.count:
         from marl_robobo.sim.placement import check_food_fits

@@ -71,9 +71,12 @@ class World:
 
     # ------------------------------------------------------------------ building
 
-    def reset(self, seed: int | None = None) -> None:
-        """Build a fresh space; with a seed, start a new random generator from it."""
-        if seed is not None:
+    def reset(self, seed: int | None = None, rng: np.random.Generator | None = None) -> None:
+        """Build a fresh space. With a seed, start a new random generator from it; with ``rng``,
+        draw from that generator from now on (an environment passes its own)."""
+        if rng is not None:
+            self.rng = rng
+        elif seed is not None:
             self.rng = np.random.default_rng(seed)
         sc = self.scenario
         self.space = pymunk.Space()

@@ -1,0 +1,9 @@
+"""Gymnasium and PettingZoo environments over the simulator.
+
+Importing :mod:`marl_robobo` registers ``marl_robobo/ObstacleAvoidance-v0`` and
+``marl_robobo/Foraging-v0`` with Gymnasium.
+"""
+
+from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv, RoboboTaskEnv
+
+__all__ = ["ForagingEnv", "ObstacleAvoidanceEnv", "RoboboTaskEnv"]

@@ -1,0 +1,307 @@
+"""Obstacle avoidance and foraging as Gymnasium environments over the simulator."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from marl_robobo.sim import BlobDetector, World, load_scenario
+from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.render import compose
+from marl_robobo.sim.robot import wheel_speed
+from marl_robobo.sim.scenario import Scenario
+from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN, hardware_curve
+from marl_robobo.tasks.actions import wheel_commands
+from marl_robobo.tasks.coverage import Coverage
+from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
+
+
+class RoboboTaskEnv(gym.Env):
+    """One Robobo of a scenario, run on a task's state, action and reward tables."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        task,
+        scenario: str | Scenario,
+        observation: str = "discrete",
+        max_steps: int = 1000,
+        render_mode: str | None = None,
+        render_size: int = 360,
+    ):
+        self.task = task
+        self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if observation not in ("discrete", "features"):
+            raise ValueError(f"observation must be 'discrete' or 'features', got {observation!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.observation_mode, self.max_steps = observation, max_steps
+        self.render_mode, self.render_size = render_mode, render_size
+        self.world = World(self.scenario)
+        self.detector = BlobDetector((task.colour,)) if task.needs_camera else None
+        self.action_space = spaces.Discrete(len(task.actions))
+        if observation == "discrete":
+            self.observation_space = spaces.Discrete(len(task.states))
+        else:
+            n_blob = 4 if task.needs_camera else 0
+            high = np.concatenate((np.full(len(IR_NAMES), self._max_reading()), np.ones(n_blob))).astype(np.float32)
+            self.observation_space = spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+        self.coverage = Coverage(self.scenario)
+        physics = self.scenario.physics
+        # The farthest one step can drive: both wheels at full speed for the control step.
+        self._max_forward = wheel_speed(100, self.scenario.drive) * physics.substeps * physics.dt
+        self._memory: dict = {}
+
+    def _max_reading(self) -> float:
+        ir = self.scenario.ir
+        if ir.response == "hardware":
+            return hardware_curve().peak
+        return ir.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
+
+    # ------------------------------------------------------------------ sensing
+
+    def _sense(self) -> tuple[np.ndarray, Any, int]:
+        readings = self.world.ir().readings[0]
+        blob = self.world.blobs(0, self.detector)[self.task.colour] if self.detector else None
+        return readings, blob, self.task.state(readings, blob, self._memory)
+
+    def _observation(self, readings: np.ndarray, blob, state: int):
+        if self.observation_mode == "discrete":
+            return state
+        features = list(readings)
+        if self.detector is not None:
+            features += [1.0, blob.x, blob.cy / blob.frame_height, blob.area_fraction] if blob else [0.0, 0.0, 0.0, 0.0]
+        return np.clip(np.array(features, dtype=np.float32), self.observation_space.low, self.observation_space.high)
+
+    def _info(self, readings, blob, state: int, **extra) -> dict:
+        info = {"state": state, "state_name": self.task.states[state], "ir": readings.copy(), "blob": blob}
+        info.update(extra)
+        return info
+
+    # ------------------------------------------------------------------ API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.world.reset(rng=self.np_random)
+        self._memory = {}
+        self._steps = 0
+        self._touching = False
+        self.coverage.reset()
+        x, y, _ = self.world.poses[0]
+        self.coverage.visit(x, y)
+        readings, blob, state = self._sense()
+        self._state = state
+        return self._observation(readings, blob, state), self._info(readings, blob, state)
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an integer in 0..{self.action_space.n - 1}, got {action!r}")
+        act = self.task.actions[int(action)]
+        x0, y0, heading = self.world.poses[0]
+        self.world.set_wheels(0, *wheel_commands(act, self.np_random))
+        events = self.world.step()
+        self._steps += 1
+        x, y, _ = self.world.poses[0]
+        forward = (x - x0) * math.cos(heading) + (y - y0) * math.sin(heading)
+        readings, blob, state = self._sense()
+        touching = bool(events.contacts[0] & {"wall", "obstacle"})
+        eaten = len(events.food_eaten)
+        new_cells = self.coverage.visit(x, y)
+        terms = self.task.reward_terms(state, StepFacts(forward, self._max_forward, touching, eaten, new_cells))
+        info = self._info(
+            readings,
+            blob,
+            state,
+            reward_terms=terms,
+            crash=touching and not self._touching,
+            contact=touching,
+            ir_near_max=self.task.ir.near_maximum(readings),
+            bad_decision=self.task.bad_decision(self._state, act),
+            new_cells=new_cells,
+            food_eaten=eaten,
+            food_left=self.world.food_left,
+        )
+        self._touching, self._state = touching, state
+        terminated = self.scenario.food.count > 0 and self.world.food_left == 0
+        truncated = self._steps >= self.max_steps
+        return self._observation(readings, blob, state), float(sum(terms.values())), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return compose(self.world, self.render_size)
+        return None
+
+
+class ObstacleAvoidanceEnv(RoboboTaskEnv):
+    """Task 1 of the paper: explore an arena without touching anything, from the IR sensors.
+
+    ## Description
+    One Robobo drives in a walled arena (the paper's maps: ``oa_walls``, ``oa_obstacles``,
+    ``oa_maze``, or any scenario file) and is rewarded for keeping every IR sensor clear.
+
+    ## Action Space
+    ``Discrete(6)``, each a pair of wheel commands held for one control step (0.2 s):
+
+    | # | action     | left, right |
+    |---|------------|-------------|
+    | 0 | forwards   | 60, 60      |
+    | 1 | up_left    | 20, 60      |
+    | 2 | up_right   | 60, 20      |
+    | 3 | back_left  | -20, -60    |
+    | 4 | back_right | -60, -20    |
+    | 5 | backwards  | -60, -60    |
+
+    ## Observation Space
+    ``discrete`` (default): ``Discrete(7)``, the paper's states, with the reward of each:
+
+    | # | state                      | reward |
+    |---|----------------------------|--------|
+    | 0 | object_front               | -1     |
+    | 1 | object_left                | -1     |
+    | 2 | object_right               | -1     |
+    | 3 | object_back_left           | -1     |
+    | 4 | object_back_right          | -1     |
+    | 5 | object_back_left_and_right | -1     |
+    | 6 | nothing                    | +1     |
+
+    How readings make states (:class:`marl_robobo.tasks.perception.IRStates`): a sensor
+    detects when its reading exceeds ``threshold`` (20 by default, about 11 cm for the
+    simulated 3-ray response). Front is FrontC, left FrontL and FrontLL, right FrontR and
+    FrontRR, back-left BackL, back-right BackR, and BackC counts as both back sensors. Front
+    wins, then the side with the stronger reading (both sides at once count as front), then
+    both back sensors, back-left, back-right.
+
+    ``features``: ``Box(0, max_reading, (8,), float32)``, the eight IR readings in the order
+    BackL, BackR, FrontL, FrontR, FrontC, FrontRR, BackC, FrontLL.
+
+    ## Rewards
+    The state's reward above (named term ``state``). With ``progress_reward=w`` a second
+    term ``progress`` pays, in free space only, ``w`` times the distance driven forwards in
+    the step over the most a step can drive.
+
+    ## Starting State
+    The scenario's start pose, or a random free pose when it has none.
+
+    ## Episode End
+    Never terminates; truncates after ``max_steps`` steps (1000, an epoch of the paper).
+
+    ## Info
+    ``state``, ``state_name``, ``ir`` (readings), ``reward_terms``, and the metric events of
+    the step: ``crash`` (a contact with a wall or obstacle began), ``contact``,
+    ``ir_near_max`` (a reading near the maximum: the paper's crash), ``bad_decision``
+    (turning towards the side of an obstacle), ``new_cells`` (free 10 cm cells visited for
+    the first time this episode).
+
+    ## Arguments
+    ``scenario`` (name or path, default ``"oa_walls"``), ``observation`` (``"discrete"`` or
+    ``"features"``), ``max_steps``, ``ir_threshold``, ``progress_reward``, ``render_mode``
+    (``"rgb_array"``).
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "oa_walls",
+        observation: str = "discrete",
+        max_steps: int = 1000,
+        ir_threshold: float | None = None,
+        progress_reward: float = 0.0,
+        collision_reward: float = 0.0,
+        coverage_reward: float = 0.0,
+        render_mode: str | None = None,
+        **kwargs,
+    ):
+        sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        task = ObstacleAvoidance(
+            ir=_ir_states(sc, ir_threshold),
+            progress_reward=progress_reward,
+            collision_reward=collision_reward,
+            coverage_reward=coverage_reward,
+        )
+        super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
+
+
+class ForagingEnv(RoboboTaskEnv):
+    """Task 2 of the paper: find and eat the green food with the camera, avoiding obstacles.
+
+    ## Description
+    One Robobo in an arena with food items (the ``foraging`` scenario: 7 items, re-placed at
+    random at every reset, always fully inside the arena and clear of everything). Touching
+    an item eats it.
+
+    ## Action Space
+    ``Discrete(6)``, as in :class:`ObstacleAvoidanceEnv`: forwards, up_left, up_right,
+    back_left, back_right, backwards.
+
+    ## Observation Space
+    ``discrete`` (default): ``Discrete(12)``, the paper's states, with their rewards:
+
+    | # | state                   | reward | # | state                   | reward |
+    |---|-------------------------|--------|---|-------------------------|--------|
+    | 0 | target_far_left         | 5      | 6 | object_front            | -10    |
+    | 1 | target_far_centre       | 5      | 7 | object_left             | -10    |
+    | 2 | target_far_right        | 5      | 8 | object_right            | -10    |
+    | 3 | target_close_left       | 10     | 9 | nothing_last_seen_left  | -1     |
+    | 4 | target_close_centre     | 10     | 10| nothing_last_seen_right | -1     |
+    | 5 | target_close_right      | 10     | 11| nothing                 | -5     |
+
+    The target is the largest green blob OpenCV finds in the camera frame: close when it
+    fills at least 2 % of the frame, left or right in the outer thirds of the image. A
+    visible target wins over an obstacle; obstacles come from the IR sensors as in task 1
+    (front, left, right only). "Last seen" remembers the side of the last sighting.
+
+    ``features``: ``Box(0, high, (12,), float32)``: the eight IR readings, then whether a
+    green blob is seen, its centroid x and y (shares of the frame) and its area share.
+
+    ## Rewards
+    The state's reward (term ``state``); with ``food_reward=r``, also ``r`` per item eaten
+    (term ``food``). The paper has no food term.
+
+    ## Starting State
+    The scenario's start pose or a random free pose; the food at random.
+
+    ## Episode End
+    Terminates when all food is eaten; truncates after ``max_steps`` steps (1000).
+
+    ## Info
+    As in :class:`ObstacleAvoidanceEnv`, plus ``blob``, ``food_eaten`` and ``food_left``.
+
+    ## Arguments
+    ``scenario`` (default ``"foraging"``), ``observation``, ``max_steps``, ``ir_threshold``,
+    ``food_reward``, ``close_area``, ``render_mode``.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "foraging",
+        observation: str = "discrete",
+        max_steps: int = 1000,
+        ir_threshold: float | None = None,
+        food_reward: float = 0.0,
+        close_area: float = 0.02,
+        render_mode: str | None = None,
+        **kwargs,
+    ):
+        from marl_robobo.tasks.perception import BlobStates
+
+        sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if sc.food.count == 0:
+            raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
+        task = Foraging(ir=_ir_states(sc, ir_threshold), blobs=BlobStates(close_area=close_area), food_reward=food_reward)
+        super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
+
+
+def _ir_states(scenario: Scenario, threshold: float | None):
+    """IR state settings; the default threshold suits the scenario's IR response model."""
+    from marl_robobo.tasks.perception import IRStates
+
+    if scenario.ir.response == "hardware":
+        curve = hardware_curve()
+        return IRStates(threshold=150.0 if threshold is None else threshold, near_max=0.9 * curve.peak)
+    return IRStates() if threshold is None else IRStates(threshold=threshold)

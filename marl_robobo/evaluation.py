@@ -1,0 +1,98 @@
+"""Evaluation: a learned table's greedy policy, or a baseline, run by the same code.
+
+Policies see what a real robot's controller would: the discrete state and the step's info
+(IR readings, the blob). The baselines are a uniformly random policy and a hand-written
+Braitenberg-style controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from marl_robobo.envs.single_agent import RoboboTaskEnv
+from marl_robobo.learning import QTable, greedy_action
+from marl_robobo.tasks.metrics import EpochMetrics
+from marl_robobo.training import ENVS, epoch_seed
+
+
+class TablePolicy:
+    """The greedy policy of a Q-table (random among tied values)."""
+
+    def __init__(self, table: QTable):
+        self.table = table
+        self.name = "learned"
+
+    def check(self, env: RoboboTaskEnv) -> None:
+        self.table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
+
+    def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
+        return greedy_action(self.table.values[state], rng)
+
+
+class RandomPolicy:
+    name = "random"
+
+    def check(self, env: RoboboTaskEnv) -> None:
+        self.n = env.action_space.n
+
+    def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
+        return int(rng.integers(self.n))
+
+
+@dataclass
+class BraitenbergPolicy:
+    """Steer away from the stronger side's IR and towards a seen blob; else drive on.
+
+    Blocked ahead, it reverses along an arc, away from the stronger side, for ``escape_steps``
+    steps. For foraging without a blob in view it arcs left, searching.
+    """
+
+    name: str = "braitenberg"
+    escape_steps: int = 5
+
+    def check(self, env: RoboboTaskEnv) -> None:
+        self.ir = env.task.ir
+        self.actions = [a.name for a in env.task.actions]
+        self.search = env.task.needs_camera
+        self._escape, self._escape_action = 0, "back_left"
+
+    def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
+        readings, blob, t = info["ir"], info.get("blob"), self.ir.threshold
+        left, right = self.ir.strongest(readings, "left"), self.ir.strongest(readings, "right")
+        front = self.ir.strongest(readings, "front")
+        if self._escape:
+            self._escape -= 1
+            name = self._escape_action
+        elif blob is not None:
+            name = "up_left" if blob.x < 1 / 3 else "up_right" if blob.x > 2 / 3 else "forwards"
+        elif front > t or (left > t and right > t):
+            self._escape, self._escape_action = self.escape_steps - 1, "back_right" if left > right else "back_left"
+            name = self._escape_action
+        elif left > t or right > t:
+            name = "up_right" if left > right else "up_left"
+        else:
+            name = "up_left" if self.search else "forwards"
+        return self.actions.index(name)
+
+
+def evaluate(
+    policy, task: str, scenario: str, episodes: int, steps: int, seed: int = 0, env_options: dict | None = None
+) -> pd.DataFrame:
+    """Run ``policy`` for ``episodes`` episodes of up to ``steps`` steps; one metrics row each."""
+    env = ENVS[task](scenario=scenario, max_steps=steps, **(env_options or {}))
+    policy.check(env)
+    rows = []
+    for episode in range(episodes):
+        rng = np.random.default_rng(epoch_seed(seed, episode, 2))
+        metrics = EpochMetrics()
+        state, info = env.reset(seed=epoch_seed(seed, episode, 3))
+        while True:
+            state, reward, terminated, truncated, info = env.step(policy.act(state, info, rng))
+            metrics.add(reward, info, env.coverage.share)
+            if terminated or truncated:
+                break
+        rows.append({"task": task, "scenario": env.scenario.name, "policy": policy.name, "seed": seed, "episode": episode, **metrics.row()})
+    return pd.DataFrame(rows)

@@ -1,0 +1,87 @@
+"""Tabular Q-learning and SARSA agents that own their Q-table.
+
+Q-learning (the default, Sutton and Barto)::
+
+    Q(s, a) <- Q(s, a) + alpha * (r + gamma * max_a' Q(s', a') - Q(s, a))
+
+``update_rule="paper_literal"`` applies the formula as the paper prints it, which subtracts
+Q(s, a) twice (a typo, kept only for faithful reproduction)::
+
+    Q(s, a) <- (1 - alpha) * Q(s, a) + alpha * (r + gamma * max_a' Q(s', a') - Q(s, a))
+
+SARSA uses the action actually taken next, ``Q(s', a')``, in place of the max. A terminal
+step bootstraps from nothing. Actions are chosen epsilon-greedily; ties between equal
+values are broken at random with the agent's generator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_robobo.learning.qtable import QTable
+
+UPDATE_RULES = ("standard", "paper_literal")
+
+
+def greedy_action(values: np.ndarray, rng: np.random.Generator) -> int:
+    """The index of the largest value, a random one among ties."""
+    best = np.flatnonzero(values == values.max())
+    return int(best[0]) if len(best) == 1 else int(rng.choice(best))
+
+
+class QLearningAgent:
+    """Off-policy TD control with a Q-table."""
+
+    algorithm = "q_learning"
+
+    def __init__(
+        self,
+        table: QTable,
+        alpha: float = 0.1,
+        gamma: float = 0.9,
+        update_rule: str = "standard",
+        rng: np.random.Generator | None = None,
+    ):
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"alpha must be in (0, 1], got {alpha}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        if update_rule not in UPDATE_RULES:
+            raise ValueError(f"update_rule must be one of {UPDATE_RULES}, got {update_rule!r}")
+        self.table, self.alpha, self.gamma, self.update_rule = table, alpha, gamma, update_rule
+        self.rng = rng if rng is not None else np.random.default_rng()
+        table.hyperparameters.update(algorithm=self.algorithm, alpha=alpha, gamma=gamma, update_rule=update_rule)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.table.values
+
+    def act(self, state: int, epsilon: float = 0.0) -> int:
+        """Epsilon-greedy: a uniformly random action with probability epsilon, else the greedy one."""
+        if epsilon > 0.0 and self.rng.random() < epsilon:
+            return int(self.rng.integers(self.q.shape[1]))
+        return greedy_action(self.q[state], self.rng)
+
+    def _apply(self, state: int, action: int, target: float) -> float:
+        q = self.q
+        error = target - q[state, action]
+        if self.update_rule == "standard":
+            q[state, action] += self.alpha * error
+        else:
+            q[state, action] = (1.0 - self.alpha) * q[state, action] + self.alpha * error
+        return float(error)
+
+    def update(self, state: int, action: int, reward: float, next_state: int, terminal: bool) -> float:
+        """One Q-learning update; returns the TD error."""
+        bootstrap = 0.0 if terminal else self.gamma * self.q[next_state].max()
+        return self._apply(state, action, reward + bootstrap)
+
+
+class SarsaAgent(QLearningAgent):
+    """On-policy TD control: bootstraps from the next action the agent actually takes."""
+
+    algorithm = "sarsa"
+
+    def update(self, state: int, action: int, reward: float, next_state: int, terminal: bool, next_action: int) -> float:
+        bootstrap = 0.0 if terminal else self.gamma * self.q[next_state, next_action]
+        return self._apply(state, action, reward + bootstrap)

@@ -1,0 +1,114 @@
+"""From raw sensing to the paper's discrete states: IR groups and camera blobs.
+
+The paper names IR states ("object front", "object left", ...) without saying which sensors
+make them, at what threshold, or which wins when several fire. Our decisions, all
+configurable through :class:`IRStates`:
+
+- front: FrontC; left: FrontL and FrontLL; right: FrontR and FrontRR; back-left: BackL;
+  back-right: BackR; BackC alone counts as both back sensors.
+- a sensor "detects" when its reading exceeds ``threshold``.
+- priority: front, then the side whose strongest reading is higher, then both back sensors,
+  back-left, back-right. Both side groups firing at once also counts as front: the robot is
+  in a corridor or a corner and should not turn either way.
+
+For the camera, the largest blob of the target colour is "close" when it fills at least
+``close_area`` of the frame, and "left" or "right" when its centroid lies in the outer
+thirds of the image.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN
+from marl_robobo.sim.vision import Blob
+
+
+class Obstacle(enum.IntEnum):
+    NONE = 0
+    FRONT = 1
+    LEFT = 2
+    RIGHT = 3
+    BACK_LEFT = 4
+    BACK_RIGHT = 5
+    BACK_BOTH = 6
+
+
+class Side(enum.IntEnum):
+    LEFT = 0
+    CENTRE = 1
+    RIGHT = 2
+
+
+def sim_reading_at(distance: float, rays: int = 3) -> float:
+    """The simulated IR reading of a flat surface ``distance`` m straight ahead (all rays hit)."""
+    return rays * SIM_GAIN * max(distance, MIN_DISTANCE) ** -SIM_EXPONENT
+
+
+def _indices(names: tuple[str, ...]) -> list[int]:
+    unknown = [n for n in names if n not in IR_NAMES]
+    if unknown:
+        raise ValueError(f"unknown IR sensor name(s) {unknown}; the sensors are {list(IR_NAMES)}")
+    return [IR_NAMES.index(n) for n in names]
+
+
+@dataclass(frozen=True)
+class IRStates:
+    """Which IR sensors make up each direction, and the reading above which one detects."""
+
+    threshold: float = 20.0  # simulated response: about 0.11 m for a 3-ray fan
+    near_max: float = sim_reading_at(0.02)  # a reading this high is the paper's "crash"
+    front: tuple[str, ...] = ("FrontC",)
+    left: tuple[str, ...] = ("FrontL", "FrontLL")
+    right: tuple[str, ...] = ("FrontR", "FrontRR")
+    back_left: tuple[str, ...] = ("BackL",)
+    back_right: tuple[str, ...] = ("BackR",)
+    back_both: tuple[str, ...] = ("BackC",)
+    _groups: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        groups = {k: _indices(getattr(self, k)) for k in ("front", "left", "right", "back_left", "back_right", "back_both")}
+        object.__setattr__(self, "_groups", groups)
+
+    def strongest(self, readings: np.ndarray, group: str) -> float:
+        idx = self._groups[group]
+        return float(readings[idx].max()) if idx else 0.0
+
+    def classify(self, readings: np.ndarray) -> Obstacle:
+        """The obstacle state of eight IR readings (in IR_NAMES order)."""
+        t = self.threshold
+        left, right = self.strongest(readings, "left"), self.strongest(readings, "right")
+        if self.strongest(readings, "front") > t or (left > t and right > t):
+            return Obstacle.FRONT
+        if left > t or right > t:
+            return Obstacle.LEFT if left >= right else Obstacle.RIGHT
+        back_left, back_right = self.strongest(readings, "back_left") > t, self.strongest(readings, "back_right") > t
+        if self.strongest(readings, "back_both") > t or (back_left and back_right):
+            return Obstacle.BACK_BOTH
+        if back_left:
+            return Obstacle.BACK_LEFT
+        if back_right:
+            return Obstacle.BACK_RIGHT
+        return Obstacle.NONE
+
+    def near_maximum(self, readings: np.ndarray) -> bool:
+        return bool(readings.max() >= self.near_max)
+
+
+@dataclass(frozen=True)
+class BlobStates:
+    """Far or close, left, centre or right, from the largest blob of the target colour."""
+
+    close_area: float = 0.02  # share of the frame a blob must fill to be "close"
+    centre_band: tuple[float, float] = (1 / 3, 2 / 3)  # centroid x (0 left .. 1 right) of "centre"
+
+    def side(self, blob: Blob) -> Side:
+        lo, hi = self.centre_band
+        return Side.LEFT if blob.x < lo else Side.RIGHT if blob.x > hi else Side.CENTRE
+
+    def close(self, blob: Blob) -> bool:
+        return blob.area_fraction >= self.close_area

@@ -1,0 +1,145 @@
+"""Tasks 1 and 2 of the paper: obstacle avoidance and foraging, for one robot.
+
+Each task is its state table, its reward table and its metrics; the Gymnasium environments in
+:mod:`marl_robobo.envs` run them on the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from marl_robobo.sim.vision import Blob
+from marl_robobo.tasks.actions import MOVE_ACTIONS, Action
+from marl_robobo.tasks.perception import BlobStates, IRStates, Obstacle, Side
+
+OA_STATES: tuple[str, ...] = (
+    "object_front",
+    "object_left",
+    "object_right",
+    "object_back_left",
+    "object_back_right",
+    "object_back_left_and_right",
+    "nothing",
+)
+OA_REWARDS: tuple[float, ...] = (-1, -1, -1, -1, -1, -1, 1)
+_OA_STATE_OF = {
+    Obstacle.FRONT: 0,
+    Obstacle.LEFT: 1,
+    Obstacle.RIGHT: 2,
+    Obstacle.BACK_LEFT: 3,
+    Obstacle.BACK_RIGHT: 4,
+    Obstacle.BACK_BOTH: 5,
+    Obstacle.NONE: 6,
+}
+#: Turning towards the side where the obstacle is, instead of away: the paper's bad decision.
+_BAD_DECISIONS = {(1, "up_left"), (2, "up_right"), (3, "back_left"), (4, "back_right")}
+
+FORAGING_STATES: tuple[str, ...] = (
+    "target_far_left",
+    "target_far_centre",
+    "target_far_right",
+    "target_close_left",
+    "target_close_centre",
+    "target_close_right",
+    "object_front",
+    "object_left",
+    "object_right",
+    "nothing_last_seen_left",
+    "nothing_last_seen_right",
+    "nothing",
+)
+FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
+
+
+class StepFacts(NamedTuple):
+    """What the optional reward terms read about a step."""
+
+    forward: float  # m driven along the heading
+    max_forward: float  # m, the most one step can drive
+    contact: bool  # the body touched a wall or an obstacle
+    food_eaten: int
+    new_cells: int  # free 10 cm cells entered for the first time this episode
+
+
+@dataclass(frozen=True)
+class ObstacleAvoidance:
+    """Task 1: 7 IR states, 6 move actions, -1 near anything and +1 in free space.
+
+    ``progress_reward`` (off by default, the paper has none) adds a term that pays, in free
+    space only, for the distance driven forwards in the step, as a share of the most a step
+    can drive: the paper's reward pays as much for standing still, so its robot did not explore.
+    ``collision_reward`` (off by default) is added in every step the body touches a wall or an
+    obstacle: the paper's reward costs a contact no more than a wall 15 cm away.
+    ``coverage_reward`` (off by default) pays for each free 10 cm cell entered for the first
+    time in the episode: circling in free space, which the paper's reward and the progress
+    term both pay for, earns nothing after the first lap.
+    """
+
+    ir: IRStates = IRStates()
+    progress_reward: float = 0.0
+    collision_reward: float = 0.0
+    coverage_reward: float = 0.0
+    name: str = "obstacle_avoidance"
+    states: tuple[str, ...] = OA_STATES
+    actions: tuple[Action, ...] = MOVE_ACTIONS
+    state_rewards: tuple[float, ...] = OA_REWARDS
+    needs_camera: bool = False
+
+    def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
+        return _OA_STATE_OF[self.ir.classify(readings)]
+
+    def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
+        terms = {"state": float(self.state_rewards[state])}
+        if self.progress_reward:
+            free = self.states[state] == "nothing"
+            terms["progress"] = self.progress_reward * max(step.forward, 0.0) / step.max_forward if free else 0.0
+        if self.collision_reward:
+            terms["collision"] = self.collision_reward * step.contact
+        if self.coverage_reward:
+            terms["coverage"] = self.coverage_reward * step.new_cells
+        return terms
+
+    def bad_decision(self, state: int, action: Action) -> bool:
+        return (state, action.name) in _BAD_DECISIONS
+
+
+@dataclass(frozen=True)
+class Foraging:
+    """Task 2: 12 camera and IR states, 6 move actions, rewards for seeing food close.
+
+    A visible target wins over an obstacle (food lies by walls too); the memory keeps the side
+    where food was last seen. ``food_reward`` (0 in the paper) adds a term per item eaten.
+    """
+
+    ir: IRStates = IRStates()
+    blobs: BlobStates = BlobStates()
+    food_reward: float = 0.0
+    colour: str = "green"
+    name: str = "foraging"
+    states: tuple[str, ...] = FORAGING_STATES
+    actions: tuple[Action, ...] = MOVE_ACTIONS
+    state_rewards: tuple[float, ...] = FORAGING_REWARDS
+    needs_camera: bool = True
+
+    def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
+        if blob is not None:
+            side = self.blobs.side(blob)
+            memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
+            return (3 if self.blobs.close(blob) else 0) + int(side)
+        obstacle = self.ir.classify(readings)
+        if obstacle in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
+            return 6 + (int(obstacle) - 1)
+        last = memory.get("last_seen")
+        return 11 if last is None else 9 if last == Side.LEFT else 10
+
+    def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
+        terms = {"state": float(self.state_rewards[state])}
+        if self.food_reward:
+            terms["food"] = self.food_reward * step.food_eaten
+        return terms
+
+    def bad_decision(self, state: int, action: Action) -> bool:
+        return False

@@ -1,0 +1,245 @@
+"""Training protocols (data in ``scenarios/protocols/``) and the one loop that runs them.
+
+A protocol is a list of stages, each a scenario trained for some epochs of some steps with an
+epsilon schedule that starts again at the stage's first epoch; one Q-table is carried through
+all stages. Every completed epoch is checkpointed (the table, the metrics so far), so an
+interrupted run resumes from its last completed epoch and ends exactly as an uninterrupted one
+would: every epoch's random streams are made from the run's seed and the epoch's number.
+
+A run directory holds ``config.json`` (protocol, seed, overrides), ``metrics.csv`` (one row per
+epoch), ``q_table.json`` (the latest table) and ``checkpoint.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv, RoboboTaskEnv
+from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
+from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
+from marl_robobo.learning.schedules import make_schedule
+from marl_robobo.sim.scenario import ScenarioError, _builtin_dir, parse_record, tomllib
+from marl_robobo.tasks.metrics import EpochMetrics
+
+ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
+
+
+@dataclass(frozen=True)
+class EpsilonSpec:
+    kind: Literal["linear", "exponential", "constant"] = "linear"
+    start: float = 1.0
+    end: float = 0.1
+    step: float = 0.1  # linear: drop per epoch
+    decay: float = 0.8  # exponential: factor per epoch
+
+    def schedule(self):
+        if self.kind == "linear":
+            return make_schedule("linear", start=self.start, end=self.end, step=self.step)
+        if self.kind == "exponential":
+            return make_schedule("exponential", start=self.start, end=self.end, decay=self.decay)
+        return make_schedule("constant", value=self.start)
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    scenario: str
+    epochs: int = field(metadata={"min": 0, "strict": True})
+    steps: int = field(metadata={"min": 0, "strict": True})
+    epsilon: EpsilonSpec = EpsilonSpec()
+
+
+@dataclass(frozen=True)
+class LearningSpec:
+    algorithm: Literal["q_learning", "sarsa"] = "q_learning"
+    alpha: float = 0.1
+    gamma: float = 0.9
+    update_rule: Literal["standard", "paper_literal"] = "standard"
+
+
+@dataclass(frozen=True)
+class EvaluationSpec:
+    scenarios: tuple[str, ...] = ()
+    episodes: int = field(default=3, metadata={"min": 0, "strict": True})
+    steps: int = field(default=1000, metadata={"min": 0, "strict": True})
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    task: Literal["obstacle_avoidance", "foraging"]
+    stages: tuple[StageSpec, ...]
+    description: str = ""
+    learning: LearningSpec = LearningSpec()
+    env: dict = field(default_factory=dict)  # options for the task's environment
+    evaluation: EvaluationSpec = EvaluationSpec()
+    source: str = field(default="<memory>", compare=False)
+
+    @property
+    def total_epochs(self) -> int:
+        return sum(s.epochs for s in self.stages)
+
+    def scaled(self, epochs: int | None = None, steps: int | None = None) -> "Protocol":
+        """The same protocol with every stage cut to ``epochs`` epochs of ``steps`` steps."""
+        stages = tuple(
+            dataclasses.replace(s, epochs=epochs or s.epochs, steps=steps or s.steps) for s in self.stages
+        )
+        return dataclasses.replace(self, stages=stages)
+
+
+def load_protocol(name_or_path: str | Path) -> Protocol:
+    """A built-in protocol by name (see ``scenarios/protocols/``) or a protocol file by path."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        candidate = _builtin_dir() / "protocols" / f"{name_or_path}.toml"
+        if not candidate.is_file():
+            known = sorted(p.name[:-5] for p in (_builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
+            raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {', '.join(known)}")
+        text, source = candidate.read_text(), f"protocols/{name_or_path}.toml"
+    else:
+        text, source = path.read_text(), str(path)
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(source, "<file>", "valid TOML", str(err)) from None
+    protocol = dataclasses.replace(parse_record(Protocol, table, source), source=source)
+    if not protocol.stages:
+        raise ScenarioError(source, "stages", "at least one stage")
+    return protocol
+
+
+def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs) -> RoboboTaskEnv:
+    return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
+
+
+def make_agent(protocol: Protocol, env: RoboboTaskEnv, table: QTable | None = None) -> QLearningAgent:
+    task = env.task
+    if table is None:
+        table = QTable(task.name, task.states, tuple(a.name for a in task.actions))
+    else:
+        table.check_fits(task.name, task.states, [a.name for a in task.actions])
+    cls = SarsaAgent if protocol.learning.algorithm == "sarsa" else QLearningAgent
+    spec = protocol.learning
+    return cls(table, spec.alpha, spec.gamma, spec.update_rule)
+
+
+def epoch_seed(seed: int, epoch: int, stream: int = 0) -> int:
+    """A seed for one random stream of one epoch, made from the run's seed."""
+    return int(np.random.SeedSequence([seed, epoch, stream]).generate_state(1)[0])
+
+
+def run_epoch(env: RoboboTaskEnv, agent: QLearningAgent, epsilon: float, seed: int, learn: bool = True) -> EpochMetrics:
+    """One epoch (an episode of up to the env's max_steps): act, learn, and count."""
+    metrics = EpochMetrics()
+    state, _ = env.reset(seed=seed)
+    sarsa = isinstance(agent, SarsaAgent)
+    action = agent.act(state, epsilon)
+    while True:
+        next_state, reward, terminated, truncated, info = env.step(action)
+        next_action = agent.act(next_state, epsilon)
+        if learn:
+            if sarsa:
+                agent.update(state, action, reward, next_state, terminated, next_action)
+            else:
+                agent.update(state, action, reward, next_state, terminated)
+        metrics.add(reward, info, env.coverage.share)
+        if terminated or truncated:
+            return metrics
+        state, action = next_state, next_action
+
+
+class RunDirectory:
+    """The files of one training run, written atomically after every epoch."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    config = property(lambda self: self.path / "config.json")
+    metrics = property(lambda self: self.path / "metrics.csv")
+    table = property(lambda self: self.path / "q_table.json")
+    checkpoint = property(lambda self: self.path / "checkpoint.json")
+
+
+def train(
+    protocol: Protocol,
+    seed: int,
+    out_dir: str | Path,
+    resume: bool = True,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> pd.DataFrame:
+    """Run a protocol for one seed into ``out_dir``; returns the per-epoch metrics.
+
+    With ``resume`` and a checkpoint of the same configuration in ``out_dir``, the completed
+    epochs are kept and training goes on from the next one. ``stop_after`` ends the run after
+    that many epochs in all (as an interruption would), leaving it resumable.
+    """
+    from tqdm import tqdm
+
+    run = RunDirectory(out_dir)
+    config = {"protocol": _jsonable(dataclasses.asdict(protocol)), "seed": seed}
+    rows: list[dict] = []
+    table = None
+    done = 0
+    if resume and run.checkpoint.exists():
+        saved = json.loads(run.config.read_text())
+        if saved != config:
+            raise ValueError(f"{run.path} holds a run of another configuration; use another directory or resume=False")
+        done = json.loads(run.checkpoint.read_text())["completed_epochs"]
+        rows = pd.read_csv(run.metrics).to_dict("records") if done else []
+        table = QTable.load(run.table)
+    else:
+        run.path.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(run.config, config)
+
+    total_steps = sum(s.epochs * s.steps for s in protocol.stages)
+    done_steps = sum(r["steps_budget"] for r in rows)
+    bar = tqdm(total=total_steps, initial=done_steps, desc=f"{protocol.name} seed {seed}", unit="step",
+               disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+    epoch = 0
+    agent = None
+    for stage_index, stage in enumerate(protocol.stages):
+        env = None
+        schedule = stage.epsilon.schedule()
+        for stage_epoch in range(stage.epochs):
+            if epoch < done:
+                epoch += 1
+                continue
+            if stop_after is not None and epoch >= stop_after:
+                bar.close()
+                return pd.DataFrame(rows)
+            if env is None:
+                env = make_env(protocol, stage.scenario, stage.steps)
+            if agent is None:
+                agent = make_agent(protocol, env, table)
+            agent.rng = np.random.default_rng(epoch_seed(seed, epoch, 1))
+            epsilon = schedule(stage_epoch)
+            metrics = run_epoch(env, agent, epsilon, epoch_seed(seed, epoch))
+            rows.append(
+                {"task": protocol.task, "protocol": protocol.name, "seed": seed, "stage": stage_index,
+                 "scenario": stage.scenario, "epoch": epoch, "stage_epoch": stage_epoch, "epsilon": epsilon,
+                 "steps_budget": stage.steps, **metrics.row()}
+            )  # fmt: skip
+            epoch += 1
+            agent.table.metadata.update(task=protocol.task, protocol=protocol.name, seed=seed, epochs=epoch)
+            agent.table.save(run.table)
+            write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
+            write_json_atomic(run.checkpoint, {"completed_epochs": epoch})
+            bar.update(stage.steps)
+    bar.close()
+    return pd.DataFrame(rows)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value

@@ -1,0 +1,68 @@
+"""The marl-robobo command, run for real on tiny budgets."""
+
+import subprocess
+import sys
+
+import imageio.v3 as iio
+from click.testing import CliRunner
+
+from marl_robobo.cli import main
+
+
+def test_scenarios_lists_the_builtins():
+    result = CliRunner().invoke(main, ["scenarios"])
+    assert result.exit_code == 0 and "oa_maze" in result.output and "foraging" in result.output
+
+
+def test_rollout_writes_a_gif(tmp_path):
+    out = tmp_path / "roll.gif"
+    result = CliRunner().invoke(main, ["rollout", "predator_prey", "--steps", "5", "--size", "120", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert iio.imread(out).shape[0] == 6  # the start and five steps
+
+
+def test_rollout_names_a_bad_scenario():
+    result = CliRunner().invoke(main, ["rollout", "atlantis"])
+    assert result.exit_code == 2 and "no built-in scenario named 'atlantis'" in result.output
+
+
+def test_builtin_scenarios_load_from_an_installed_package(tmp_path):
+    # Run outside the checkout, so that the installed package (not the source tree) is imported.
+    code = "from marl_robobo.sim import builtin_scenarios, load_scenario; print(len([load_scenario(n) for n in builtin_scenarios()]))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True)
+    assert int(out.stdout) >= 5
+
+
+def test_train_evaluate_and_render_on_a_tiny_budget(tmp_path):
+    runner = CliRunner()
+    result = runner.invoke(main, ["train", "foraging", "--seeds", "2", "--epochs", "2", "--steps", "20", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    table = tmp_path / "foraging__seed1" / "q_table.json"
+    assert table.exists() and (tmp_path / "foraging__evaluation.csv").exists()
+    assert "braitenberg" in result.output and "random" in result.output
+
+    out = tmp_path / "eval.csv"
+    result = runner.invoke(main, ["evaluate", "foraging", "--table", str(table), "--scenario", "foraging",
+                                  "--episodes", "2", "--steps", "15", "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert out.read_text().count("\n") == 3  # a header and two episodes
+
+    gif = tmp_path / "agent.gif"
+    result = runner.invoke(main, ["render", "foraging", "--table", str(table), "--scenario", "foraging",
+                                  "--steps", "4", "--size", "120", "--out", str(gif)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert iio.imread(gif).shape[0] == 5
+
+
+def test_evaluate_refuses_a_table_of_another_task(tmp_path):
+    runner = CliRunner()
+    runner.invoke(main, ["train", "foraging", "--epochs", "1", "--steps", "5", "--out", str(tmp_path), "--no-evaluate"])
+    table = tmp_path / "foraging__seed0" / "q_table.json"
+    result = runner.invoke(main, ["evaluate", "obstacle_avoidance", "--table", str(table), "--scenario", "oa_walls"])
+    assert result.exit_code == 2 and "does not fit" in result.output
+
+
+def test_evaluate_a_baseline_on_a_map_never_trained_on():
+    result = CliRunner().invoke(main, ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_rooms",
+                                       "--episodes", "1", "--steps", "20"])  # fmt: skip
+    assert result.exit_code == 0 and "oa_rooms" in result.output

@@ -1,0 +1,105 @@
+"""The Gymnasium environments: the API checker, seeding, episode ends, info."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import marl_robobo  # noqa: F401  (registers the environments)
+from marl_robobo.envs import ForagingEnv, ObstacleAvoidanceEnv
+
+IDS = ["marl_robobo/ObstacleAvoidance-v0", "marl_robobo/Foraging-v0"]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("observation", ["discrete", "features"])
+def test_gymnasium_env_checker_passes(env_id, observation):
+    env = gym.make(env_id, observation=observation, render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_spaces(env_id):
+    env = gym.make(env_id)
+    assert env.action_space == gym.spaces.Discrete(6)
+    assert env.observation_space == gym.spaces.Discrete(7 if "Obstacle" in env_id else 12)
+
+
+def episode(env, seed, steps=150):
+    obs, info = env.reset(seed=seed)
+    trace = [obs]
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(int(rng.integers(6)))
+        trace.append((obs, reward, info["crash"], info["new_cells"]))
+        if terminated or truncated:
+            break
+    return trace, env.unwrapped.world.poses.copy()
+
+
+@pytest.mark.parametrize("cls", [ObstacleAvoidanceEnv, ForagingEnv])
+def test_same_seed_same_episode(cls):
+    a, pa = episode(cls(), 7)
+    b, pb = episode(cls(), 7)
+    assert a == b and np.array_equal(pa, pb)
+    c, pc = episode(cls(), 8)
+    assert not np.array_equal(pa, pc)
+
+
+def test_truncates_at_the_step_budget():
+    env = ObstacleAvoidanceEnv(max_steps=5)
+    env.reset(seed=0)
+    ends = [env.step(0)[3] for _ in range(5)]
+    assert ends == [False] * 4 + [True]
+
+
+def test_foraging_terminates_when_all_food_is_eaten(make_scenario):
+    sc = make_scenario("[food]\ncount = 1\n[camera]\ntilt_deg = 10\n", robots='[[robots]]\nname = "r"\nstart = { x = 0.3, y = 1.0 }')
+    env = ForagingEnv(scenario=sc, max_steps=300)
+    for seed in range(200):
+        env.reset(seed=seed)
+        fx, fy = env.world.food_positions[0]
+        if fx > 0.7 and abs(fy - 1.0) < 0.02:
+            break
+    terminated = False
+    for _ in range(100):
+        _, _, terminated, truncated, info = env.step(0)  # forwards
+        if terminated:
+            break
+    assert terminated and info["food_eaten"] == 1 and info["food_left"] == 0
+
+
+def test_reward_is_the_sum_of_named_terms():
+    env = ObstacleAvoidanceEnv(progress_reward=2.0, collision_reward=-5.0)
+    env.reset(seed=1)
+    for _ in range(40):
+        _, reward, _, _, info = env.step(0)
+        assert set(info["reward_terms"]) == {"state", "progress", "collision"}
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+
+
+def test_progress_pays_for_driving_forwards_in_free_space():
+    env = ObstacleAvoidanceEnv(progress_reward=1.0)
+    env.reset(seed=3)
+    _, _, _, _, info = env.step(0)
+    forwards = info["reward_terms"]["progress"]
+    _, _, _, _, info = env.step(5)  # backwards
+    assert forwards > 0.4 and info["reward_terms"]["progress"] == 0.0
+
+
+def test_bad_arguments_are_clear_errors():
+    with pytest.raises(ValueError, match="observation"):
+        ObstacleAvoidanceEnv(observation="pixels")
+    with pytest.raises(ValueError, match="needs food"):
+        ForagingEnv(scenario="oa_walls")
+    env = ObstacleAvoidanceEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(9)
+
+
+def test_render_gives_the_top_down_view_and_camera():
+    env = ForagingEnv(render_mode="rgb_array", render_size=200)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape[0] >= 200 and frame.shape[1] > frame.shape[0]

@@ -1,0 +1,113 @@
+"""Q-learning and SARSA updates on worked examples, schedules, tie-breaking, Q-table files."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from marl_robobo.learning import (
+    ConstantEpsilon, ExponentialEpsilon, LinearEpsilon, QLearningAgent, QTable, QTableMismatch, SarsaAgent,
+)  # fmt: skip
+
+
+def table(values=None):
+    return QTable("toy", ["s0", "s1"], ["a0", "a1", "a2"], values)
+
+
+def test_standard_update_on_a_worked_example():
+    q = table(np.array([[0.5, 0.0, 0.0], [2.0, 1.0, 0.0]]))
+    agent = QLearningAgent(q, alpha=0.1, gamma=0.9)
+    error = agent.update(0, 0, reward=1.0, next_state=1, terminal=False)
+    # target = 1 + 0.9 * max(2, 1, 0) = 2.8; Q = 0.5 + 0.1 * (2.8 - 0.5) = 0.73
+    assert error == pytest.approx(2.3) and q.values[0, 0] == pytest.approx(0.73)
+
+
+def test_paper_literal_update_subtracts_q_twice():
+    q = table(np.array([[0.5, 0.0, 0.0], [2.0, 1.0, 0.0]]))
+    QLearningAgent(q, alpha=0.1, gamma=0.9, update_rule="paper_literal").update(0, 0, 1.0, 1, False)
+    # (1 - 0.1) * 0.5 + 0.1 * (2.8 - 0.5) = 0.68
+    assert q.values[0, 0] == pytest.approx(0.68)
+
+
+def test_terminal_step_does_not_bootstrap():
+    q = table(np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 5.0]]))
+    QLearningAgent(q, alpha=0.5, gamma=0.9).update(0, 1, 2.0, 1, terminal=True)
+    assert q.values[0, 1] == pytest.approx(1.0)
+
+
+def test_sarsa_bootstraps_from_the_action_taken():
+    q = table(np.array([[0.0, 0.0, 0.0], [2.0, 1.0, 0.0]]))
+    SarsaAgent(q, alpha=0.1, gamma=0.9).update(0, 0, 1.0, 1, False, next_action=1)
+    assert q.values[0, 0] == pytest.approx(0.1 * (1.0 + 0.9 * 1.0))
+
+
+def test_ties_are_broken_at_random_with_the_given_generator():
+    agent = QLearningAgent(table(), rng=np.random.default_rng(0))
+    picks = [agent.act(0) for _ in range(300)]
+    assert set(picks) == {0, 1, 2}
+    again = QLearningAgent(table(), rng=np.random.default_rng(0))
+    assert picks == [again.act(0) for _ in range(300)]
+
+
+def test_greedy_and_epsilon():
+    agent = QLearningAgent(table(np.array([[0.0, 3.0, 1.0], [0.0, 0.0, 0.0]])), rng=np.random.default_rng(1))
+    assert all(agent.act(0, 0.0) == 1 for _ in range(50))
+    explored = [agent.act(0, 1.0) for _ in range(300)]
+    assert set(explored) == {0, 1, 2}
+
+
+def test_bad_hyperparameters_are_refused():
+    with pytest.raises(ValueError, match="alpha"):
+        QLearningAgent(table(), alpha=0.0)
+    with pytest.raises(ValueError, match="update_rule"):
+        QLearningAgent(table(), update_rule="fancy")
+
+
+def test_schedules():
+    paper = LinearEpsilon(start=0.6, end=0.1, step=0.1)
+    assert [paper(e) for e in range(7)] == [0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.1]
+    assert ExponentialEpsilon(1.0, 0.05, 0.5)(2) == 0.25 and ExponentialEpsilon(1.0, 0.05, 0.5)(20) == 0.05
+    assert ConstantEpsilon(0.3)(99) == 0.3
+
+
+def test_qtable_round_trip(tmp_path):
+    q = table(np.arange(6.0).reshape(2, 3))
+    q.hyperparameters["alpha"] = 0.1
+    path = q.save(tmp_path / "q.json")
+    back = QTable.load(path)
+    assert back.states == q.states and back.actions == q.actions and np.array_equal(back.values, q.values)
+    assert back.hyperparameters == {"alpha": 0.1}
+    # Readable without the library: plain JSON with labelled axes.
+    data = json.loads(path.read_text())
+    assert data["values"][1][2] == 5.0 and data["states"] == ["s0", "s1"]
+
+
+def test_mismatched_tables_are_clear_errors(tmp_path):
+    q = table()
+    with pytest.raises(QTableMismatch, match="task 'toy' where 'other'"):
+        q.check_fits("other", q.states, q.actions)
+    with pytest.raises(QTableMismatch, match="states"):
+        q.check_fits("toy", ["s0"], q.actions)
+    with pytest.raises(QTableMismatch, match="actions"):
+        q.check_fits("toy", q.states, ["a0", "a2", "a1"])
+    (tmp_path / "junk.json").write_text("{not json")
+    with pytest.raises(QTableMismatch, match="not a JSON"):
+        QTable.load(tmp_path / "junk.json")
+    with pytest.raises(QTableMismatch, match="shape"):
+        QTable("toy", ["s0"], ["a0"], np.zeros((2, 2)))
+
+
+def test_an_interrupted_save_leaves_the_old_file_whole(tmp_path, monkeypatch):
+    path = tmp_path / "q.json"
+    table(np.ones((2, 3))).save(path)
+    before = path.read_text()
+
+    def crash(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(KeyboardInterrupt):
+        table(np.zeros((2, 3))).save(path)
+    assert path.read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["q.json"]  # no temporary file left behind

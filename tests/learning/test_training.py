@@ -1,0 +1,68 @@
+"""Protocols and the training loop: the paper's schedules, resuming, the run directory."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from marl_robobo.learning import QTable
+from marl_robobo.sim import ScenarioError
+from marl_robobo.training import load_protocol, train
+
+
+def test_paper_protocols_are_data():
+    oa = load_protocol("obstacle_avoidance")
+    assert [s.scenario for s in oa.stages] == ["oa_walls", "oa_obstacles", "oa_maze"]
+    assert all(s.epochs == 5 and s.steps == 1000 for s in oa.stages)
+    assert [oa.stages[0].epsilon.schedule()(e) for e in range(5)] == [0.6, 0.5, 0.4, 0.3, 0.2]
+    fg = load_protocol("foraging")
+    assert fg.total_epochs == 10 and fg.stages[0].steps == 1000
+    assert fg.stages[0].epsilon.schedule()(9) == pytest.approx(0.1)
+    assert (oa.learning.alpha, oa.learning.gamma) == (0.1, 0.9)
+
+
+def test_bad_protocol_files_name_the_key(tmp_path):
+    path = tmp_path / "p.toml"
+    path.write_text('name = "p"\ntask = "juggling"\n[[stages]]\nscenario = "oa_walls"\nepochs = 1\nsteps = 10\n')
+    with pytest.raises(ScenarioError, match="task: expected one of"):
+        load_protocol(path)
+    with pytest.raises(KeyError, match="obstacle_avoidance"):
+        load_protocol("no_such_protocol")
+
+
+def tiny(name="obstacle_avoidance"):
+    return load_protocol(name).scaled(epochs=2, steps=30)
+
+
+def test_training_writes_the_run_directory(tmp_path):
+    metrics = train(tiny(), seed=3, out_dir=tmp_path, progress=False)
+    assert len(metrics) == 6 and list(metrics.epsilon[:2]) == [0.6, 0.5]
+    assert set(metrics.scenario) == {"oa_walls", "oa_obstacles", "oa_maze"}
+    on_disk = pd.read_csv(tmp_path / "metrics.csv")
+    assert list(on_disk.columns) == list(metrics.columns) and len(on_disk) == 6
+    table = QTable.load(tmp_path / "q_table.json")
+    assert table.task == "obstacle_avoidance" and table.hyperparameters["alpha"] == 0.1
+    assert json.loads((tmp_path / "config.json").read_text())["seed"] == 3
+
+
+def test_resume_after_an_interruption_ends_as_an_uninterrupted_run(tmp_path):
+    whole = train(tiny("foraging"), seed=5, out_dir=tmp_path / "whole", progress=False)
+    train(tiny("foraging"), seed=5, out_dir=tmp_path / "cut", progress=False, stop_after=1)
+    assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text()) == {"completed_epochs": 1}
+    resumed = train(tiny("foraging"), seed=5, out_dir=tmp_path / "cut", progress=False)
+    pd.testing.assert_frame_equal(whole, resumed)
+    a, b = (QTable.load(tmp_path / d / "q_table.json").values for d in ("whole", "cut"))
+    assert np.array_equal(a, b)
+
+
+def test_resuming_another_configuration_is_refused(tmp_path):
+    train(tiny(), seed=0, out_dir=tmp_path, progress=False, stop_after=1)
+    with pytest.raises(ValueError, match="another configuration"):
+        train(tiny(), seed=1, out_dir=tmp_path, progress=False)
+
+
+def test_same_seed_same_run(tmp_path):
+    a = train(tiny(), seed=2, out_dir=tmp_path / "a", progress=False)
+    b = train(tiny(), seed=2, out_dir=tmp_path / "b", progress=False)
+    pd.testing.assert_frame_equal(a, b)

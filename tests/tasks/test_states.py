@@ -1,0 +1,112 @@
+"""The paper's state tables on hand-placed scenes, read through the real sensors."""
+
+import math
+
+import pytest
+
+from marl_robobo.sim import BlobDetector, World
+from marl_robobo.tasks.perception import BlobStates, IRStates
+from marl_robobo.tasks.single import FORAGING_REWARDS, FORAGING_STATES, OA_REWARDS, OA_STATES, Foraging, ObstacleAvoidance
+
+OA = ObstacleAvoidance()
+
+
+def box_at(bearing_deg: float, distance: float, size: float = 0.08) -> str:
+    """A box whose centre lies ``distance`` m from the robot at (1, 1), heading 0, at a bearing."""
+    b = math.radians(bearing_deg)
+    x, y = 1.0 + distance * math.cos(b), 1.0 + distance * math.sin(b)
+    return f"[[boxes]]\nx = {x}\ny = {y}\nwidth = {size}\nlength = {size}\nangle_deg = {bearing_deg}\n"
+
+
+def oa_state(make_scenario, body: str) -> str:
+    world = World(make_scenario(body), seed=0)
+    world.reset()
+    return OA.states[OA.state(world.ir().readings[0], None, {})]
+
+
+@pytest.mark.parametrize(
+    "bearing, distance, expected",
+    [
+        (0, 0.2, "object_front"),
+        (30, 0.18, "object_left"),
+        (-30, 0.18, "object_right"),
+        (60, 0.16, "object_left"),
+        (-60, 0.16, "object_right"),
+        (150, 0.21, "object_back_left"),
+        (-150, 0.21, "object_back_right"),
+        (180, 0.22, "object_back_left_and_right"),
+    ],
+)
+def test_obstacle_avoidance_states(make_scenario, bearing, distance, expected):
+    assert oa_state(make_scenario, box_at(bearing, distance)) == expected
+
+
+def test_nothing_detected_in_free_space(make_scenario):
+    assert oa_state(make_scenario, box_at(0, 0.6)) == "nothing"
+
+
+def test_obstacles_on_both_sides_count_as_front(make_scenario):
+    assert oa_state(make_scenario, box_at(30, 0.18) + box_at(-30, 0.18)) == "object_front"
+
+
+def test_reward_tables_are_the_papers():
+    assert dict(zip(OA_STATES, OA_REWARDS)) == {
+        "object_front": -1, "object_left": -1, "object_right": -1, "object_back_left": -1,
+        "object_back_right": -1, "object_back_left_and_right": -1, "nothing": 1,
+    }  # fmt: skip
+    assert dict(zip(FORAGING_STATES, FORAGING_REWARDS)) == {
+        "target_far_left": 5, "target_far_centre": 5, "target_far_right": 5, "target_close_left": 10,
+        "target_close_centre": 10, "target_close_right": 10, "object_front": -10, "object_left": -10,
+        "object_right": -10, "nothing_last_seen_left": -1, "nothing_last_seen_right": -1, "nothing": -5,
+    }  # fmt: skip
+
+
+def test_unknown_sensor_names_are_refused():
+    with pytest.raises(ValueError, match="unknown IR sensor"):
+        IRStates(front=("Nose",))
+
+
+def foraging_state(make_scenario, x: float, y: float, memory: dict | None = None, radius: float = 0.03) -> str:
+    food = f'[[cylinders]]\nx = {x}\ny = {y}\nradius = {radius}\nheight = 0.06\ncolour = "green"\n'
+    world = World(make_scenario(food + "[camera]\ntilt_deg = 10\n"), seed=0)
+    world.reset()
+    task = Foraging()
+    blob = world.blobs(0, BlobDetector(("green",)))["green"]
+    return task.states[task.state(world.ir().readings[0], blob, {} if memory is None else memory)]
+
+
+@pytest.mark.parametrize(
+    "x, y, expected",
+    [
+        (1.8, 1.0, "target_far_centre"),
+        (1.8, 1.35, "target_far_left"),
+        (1.8, 0.65, "target_far_right"),
+        (1.3, 1.0, "target_close_centre"),
+        (1.3, 1.1, "target_close_left"),
+        (1.3, 0.9, "target_close_right"),
+    ],
+)
+def test_foraging_target_states(make_scenario, x, y, expected):
+    assert foraging_state(make_scenario, x, y) == expected
+
+
+def test_foraging_remembers_where_the_target_was_last_seen(make_scenario):
+    memory = {}
+    assert foraging_state(make_scenario, 1.8, 1.35, memory) == "target_far_left"
+    assert foraging_state(make_scenario, 0.3, 1.0, memory) == "nothing_last_seen_left"  # behind the robot now
+    assert foraging_state(make_scenario, 0.3, 1.0) == "nothing"
+
+
+def test_foraging_object_states_come_from_the_ir(make_scenario):
+    world = World(make_scenario(box_at(0, 0.2)), seed=0)
+    world.reset()
+    task = Foraging()
+    assert task.states[task.state(world.ir().readings[0], None, {})] == "object_front"
+
+
+def test_blob_thresholds():
+    states = BlobStates(close_area=0.05)
+    from marl_robobo.sim.vision import Blob
+
+    blob = Blob("green", cx=10, cy=10, area=200, bbox=(0, 0, 10, 10), frame_width=64, frame_height=48)
+    assert states.side(blob).name == "LEFT" and states.close(blob)
