@@ -45,7 +45,7 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
     for _ in tqdm(range(steps), desc=f"rollout {world.scenario.name}", unit="step"):
         readings = world.ir().readings
         for i, driver in enumerate(drivers):
-            world.set_wheels(i, *driver.act(readings[i], world.rng))
+            world.set_wheels(i, *driver.act(readings[i], None, world.rng))
         world.step()
         frames.append(compose(world, size))
     path = save_video(frames, out, fps)

@@ -51,19 +51,13 @@ class RoboboTaskEnv(gym.Env):
             self.observation_space = spaces.Discrete(len(task.states))
         else:
             n_blob = 4 if task.needs_camera else 0
-            high = np.concatenate((np.full(len(IR_NAMES), self._max_reading()), np.ones(n_blob))).astype(np.float32)
+            high = np.concatenate((np.full(len(IR_NAMES), _max_reading(self.scenario)), np.ones(n_blob))).astype(np.float32)
             self.observation_space = spaces.Box(np.zeros_like(high), high, dtype=np.float32)
         self.coverage = Coverage(self.scenario)
         physics = self.scenario.physics
         # The farthest one step can drive: both wheels at full speed for the control step.
         self._max_forward = wheel_speed(100, self.scenario.drive) * physics.substeps * physics.dt
         self._memory: dict = {}
-
-    def _max_reading(self) -> float:
-        ir = self.scenario.ir
-        if ir.response == "hardware":
-            return hardware_curve().peak
-        return ir.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
 
     # ------------------------------------------------------------------ sensing
 
@@ -295,6 +289,14 @@ class ForagingEnv(RoboboTaskEnv):
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
         task = Foraging(ir=_ir_states(sc, ir_threshold), blobs=BlobStates(close_area=close_area), food_reward=food_reward)
         super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
+
+
+def _max_reading(scenario: Scenario) -> float:
+    """The largest reading an IR sensor can give under the scenario's response model."""
+    ir = scenario.ir
+    if ir.response == "hardware":
+        return hardware_curve().peak
+    return ir.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
 
 
 def _ir_states(scenario: Scenario, threshold: float | None):

@@ -142,12 +142,18 @@ class PoseSpec:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """One Robobo. ``start`` is a pose, or omitted for a random free pose at every reset."""
+    """One Robobo. ``start`` is a pose, or omitted for a random free pose at every reset.
+
+    In predator-prey, ``controller`` says whether a prey learns or is driven by a script
+    (the wanderer at ``difficulty`` 1..5, the evasive prey, or a stationary target).
+    """
 
     name: str
     colour: str = "black"
     role: Literal["agent", "predator", "prey"] = "agent"
     start: PoseSpec | None = None
+    controller: Literal["learning", "wanderer", "evasive", "stationary"] = "learning"
+    difficulty: int = 3
 
 
 @dataclass(frozen=True)
@@ -339,6 +345,10 @@ def _check_geometry(sc: Scenario) -> None:
     for i, robot in enumerate(sc.robots):
         if robot.name in names[:i]:
             raise ScenarioError(src, f"robots[{i}].name", "a name no other robot has", robot.name)
+        if not 1 <= robot.difficulty <= 5:
+            raise ScenarioError(src, f"robots[{i}].difficulty", "a wanderer level from 1 to 5", robot.difficulty)
+        if robot.controller != "learning" and robot.role != "prey":
+            raise ScenarioError(src, f"robots[{i}].controller", "'learning' for a robot that is not a prey", robot.controller)
         if robot.start is not None:
             outline = geometry.robot_outline(robot.start.x, robot.start.y, robot.start.heading)
             if not geometry.inside_arena(outline, arena.width, arena.length) or geometry.hits_obstacle(outline, sc):

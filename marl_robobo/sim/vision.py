@@ -34,6 +34,7 @@ DEFAULT_THRESHOLDS: dict[str, ColourThreshold] = {
     "green": ColourThreshold("green", (HSVRange((40, 80, 40), (85, 255, 255)),)),
     "red": ColourThreshold("red", (HSVRange((0, 100, 40), (10, 255, 255)), HSVRange((170, 100, 40), (179, 255, 255)))),
     "blue": ColourThreshold("blue", (HSVRange((95, 100, 40), (130, 255, 255)),)),
+    "yellow": ColourThreshold("yellow", (HSVRange((20, 100, 40), (35, 255, 255)),)),
 }
 
 

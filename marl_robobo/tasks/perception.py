@@ -112,3 +112,26 @@ class BlobStates:
 
     def close(self, blob: Blob) -> bool:
         return blob.area_fraction >= self.close_area
+
+
+def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
+    """The 12-state table shared by foraging and predator-prey, as an index:
+
+    0-2 target far left/centre/right, 3-5 target close left/centre/right, 6-8 object
+    front/left/right, 9-10 nothing but last seen left/right, 11 nothing. A visible target wins
+    over an obstacle; ``memory`` keeps the side of the last sighting between steps.
+    """
+    if blob is not None:
+        memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
+        return (3 if blobs.close(blob) else 0) + int(blobs.side(blob))
+    obstacle = ir.classify(readings)
+    if obstacle in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
+        return 6 + (int(obstacle) - 1)
+    last = memory.get("last_seen")
+    return 11 if last is None else 9 if last == Side.LEFT else 10
+
+
+def target_states(target: str) -> tuple[str, ...]:
+    """The labels of :func:`target_state`, the target named ``target``."""
+    seen = [f"{target}_{d}_{s}" for d in ("far", "close") for s in ("left", "centre", "right")]
+    return (*seen, "object_front", "object_left", "object_right", "nothing_last_seen_left", "nothing_last_seen_right", "nothing")

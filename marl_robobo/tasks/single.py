@@ -13,7 +13,7 @@ import numpy as np
 
 from marl_robobo.sim.vision import Blob
 from marl_robobo.tasks.actions import MOVE_ACTIONS, Action
-from marl_robobo.tasks.perception import BlobStates, IRStates, Obstacle, Side
+from marl_robobo.tasks.perception import BlobStates, IRStates, Obstacle, target_state, target_states
 
 OA_STATES: tuple[str, ...] = (
     "object_front",
@@ -37,20 +37,7 @@ _OA_STATE_OF = {
 #: Turning towards the side where the obstacle is, instead of away: the paper's bad decision.
 _BAD_DECISIONS = {(1, "up_left"), (2, "up_right"), (3, "back_left"), (4, "back_right")}
 
-FORAGING_STATES: tuple[str, ...] = (
-    "target_far_left",
-    "target_far_centre",
-    "target_far_right",
-    "target_close_left",
-    "target_close_centre",
-    "target_close_right",
-    "object_front",
-    "object_left",
-    "object_right",
-    "nothing_last_seen_left",
-    "nothing_last_seen_right",
-    "nothing",
-)
+FORAGING_STATES: tuple[str, ...] = target_states("target")
 FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
 
 
@@ -125,15 +112,7 @@ class Foraging:
     needs_camera: bool = True
 
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
-        if blob is not None:
-            side = self.blobs.side(blob)
-            memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
-            return (3 if self.blobs.close(blob) else 0) + int(side)
-        obstacle = self.ir.classify(readings)
-        if obstacle in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
-            return 6 + (int(obstacle) - 1)
-        last = memory.get("last_seen")
-        return 11 if last is None else 9 if last == Side.LEFT else 10
+        return target_state(self.ir, self.blobs, readings, blob, memory)
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}

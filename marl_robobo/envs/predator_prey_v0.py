@@ -1,0 +1,266 @@
+"""Predator-prey as a PettingZoo ParallelEnv: ``parallel_env()``, ``env()`` (AEC), ``raw_env()``.
+
+::
+
+    from marl_robobo.envs import predator_prey_v0
+
+    env = predator_prey_v0.parallel_env()
+    observations, infos = env.reset(seed=0)
+    while env.agents:
+        actions = {agent: env.action_space(agent).sample() for agent in env.agents}
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from marl_robobo.controllers import scripted
+from marl_robobo.envs.single_agent import _ir_states, _max_reading
+from marl_robobo.sim import BlobDetector, World, load_scenario
+from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.render import compose
+from marl_robobo.sim.scenario import Scenario
+from marl_robobo.tasks.actions import wheel_commands
+from marl_robobo.tasks.perception import BlobStates, target_state
+from marl_robobo.tasks.predator_prey import SEEN, SEEN_CLOSE, Chase, PreyRewards
+
+
+class PredatorPreyEnv(ParallelEnv):
+    """Predators chase prey in a walled arena, each robot seeing with its own camera and IRs.
+
+    ## Agents
+    ``predator_0 .. predator_{N-1}`` and the learning prey ``prey_0 ..`` of the scenario (the
+    paper's 1 versus 1 by default). A scripted prey (wanderer, evasive, stationary) is driven
+    by the environment: it is not an agent and needs no action.
+
+    ## Action Space
+    ``Discrete(6)``, the paper's task-3 table, for every agent:
+
+    | # | action               | left, right                                   |
+    |---|----------------------|-----------------------------------------------|
+    | 0 | forwards             | 60, 60                                        |
+    | 1 | up_left              | 20, 60                                        |
+    | 2 | up_right             | 60, 20                                        |
+    | 3 | backwards            | -60, -60                                      |
+    | 4 | turn_cw_or_forwards  | 40, -40 or 60, 60 (50 % each, env generator)  |
+    | 5 | turn_ccw_or_forwards | -40, 40 or 60, 60                             |
+
+    ## Observation Space
+    ``discrete`` (default): ``Discrete(12)``. A predator's states and rewards (the paper's):
+
+    | # | state              | reward | # | state                   | reward |
+    |---|--------------------|--------|---|-------------------------|--------|
+    | 0 | prey_far_left      | 5      | 6 | object_front            | -10    |
+    | 1 | prey_far_centre    | 5      | 7 | object_left             | -10    |
+    | 2 | prey_far_right     | 5      | 8 | object_right            | -10    |
+    | 3 | prey_close_left    | 10     | 9 | nothing_last_seen_left  | -10    |
+    | 4 | prey_close_centre  | 20     | 10| nothing_last_seen_right | -10    |
+    | 5 | prey_close_right   | 10     | 11| nothing                 | -10    |
+
+    A prey's states mirror them with the predator as target (``predator_far_left`` ...).
+    The target is the largest blob of its colour (prey red, predators yellow); close when it
+    fills 2 % of the frame; IR states as in obstacle avoidance (front, left, right).
+    ``features``: ``Box(0, high, (12,), float32)``: eight IR readings, then whether the target
+    blob is seen, its centroid x, y and area share.
+
+    ## Rewards
+    Predator: the state's reward (term ``state``), plus ``capture_reward`` per capture (term
+    ``capture``, 0 in the paper). Learning prey: ``survive`` each step, ``seen_close`` for
+    every predator that sees it close, ``captured`` when caught (:class:`PreyRewards`).
+
+    ## Episode End
+    A prey is captured when a predator touches it (read from the physics): it terminates and
+    stops. When every prey is captured, the predators terminate too. All truncate after
+    ``max_steps`` (500, an epoch of the paper).
+
+    ## Info
+    Per agent: ``state``, ``state_name``, ``reward_terms``, ``sees_target``,
+    ``sees_target_close`` and ``captures`` (prey caught by this predator in the step).
+
+    ## Arguments
+    ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_steps``,
+    ``capture_reward``, ``prey_rewards``, ``ir_threshold``, ``close_area``, ``render_mode``.
+    """
+
+    metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array"], "render_fps": 5, "is_parallelizable": True}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "predator_prey",
+        observation: str = "discrete",
+        max_steps: int = 500,
+        capture_reward: float = 0.0,
+        prey_rewards: PreyRewards = PreyRewards(),
+        ir_threshold: float | None = None,
+        close_area: float = 0.02,
+        render_mode: str | None = None,
+        render_size: int = 360,
+    ):
+        self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if observation not in ("discrete", "features"):
+            raise ValueError(f"observation must be 'discrete' or 'features', got {observation!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        roles = [r.role for r in self.scenario.robots]
+        if roles.count("predator") < 1 or roles.count("prey") < 1:
+            raise ValueError(f"{self.scenario.source}: predator-prey needs robots of role 'predator' and 'prey', got {roles}")
+        self.task = Chase(
+            ir=_ir_states(self.scenario, ir_threshold), blobs=BlobStates(close_area=close_area),
+            prey_rewards=prey_rewards, capture_reward=capture_reward,
+        )  # fmt: skip
+        self.observation_mode, self.max_steps = observation, max_steps
+        self.render_mode, self.render_size = render_mode, render_size
+        self.world = World(self.scenario)
+        # Robot index of every agent and scripted prey, named by role and order.
+        self.predators: list[int] = [i for i, r in enumerate(self.scenario.robots) if r.role == "predator"]
+        self.prey: list[int] = [i for i, r in enumerate(self.scenario.robots) if r.role == "prey"]
+        self.robot_of: dict[str, int] = {f"predator_{k}": i for k, i in enumerate(self.predators)}
+        self.scripted_prey: dict[int, str] = {}
+        for k, i in enumerate(self.prey):
+            spec = self.scenario.robots[i]
+            if spec.controller == "learning":
+                self.robot_of[f"prey_{k}"] = i
+            else:
+                self.scripted_prey[i] = f"prey_{k}"
+        self.possible_agents = list(self.robot_of)
+        self._detectors = {"predator": BlobDetector((self.task.prey_colour,)), "prey": BlobDetector((self.task.predator_colour,))}
+        n = len(self.task.actions)
+        high = np.concatenate((np.full(len(IR_NAMES), _max_reading(self.scenario)), np.ones(4))).astype(np.float32)
+        self._observation_spaces = {
+            a: spaces.Discrete(12) if observation == "discrete" else spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+            for a in self.possible_agents
+        }
+        self._action_spaces = {a: spaces.Discrete(n) for a in self.possible_agents}
+        self.np_random, _ = seeding.np_random(None)
+
+    def observation_space(self, agent: str):
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str):
+        return self._action_spaces[agent]
+
+    # ------------------------------------------------------------------ sensing
+
+    def _role(self, robot: int) -> str:
+        return self.scenario.robots[robot].role
+
+    def _sense(self, robot: int):
+        readings = self.world.ir().readings[robot]
+        detector = self._detectors[self._role(robot)]
+        (blob,) = self.world.blobs(robot, detector).values()
+        state = target_state(self.task.ir, self.task.blobs, readings, blob, self._memory[robot])
+        return readings, blob, state
+
+    def _observation(self, agent: str, readings, blob, state: int):
+        if self.observation_mode == "discrete":
+            return np.int64(state)  # a NumPy scalar, as PettingZoo's checks expect
+        extra = [1.0, blob.x, blob.cy / blob.frame_height, blob.area_fraction] if blob else [0.0] * 4
+        space = self._observation_spaces[agent]
+        return np.clip(np.array([*readings, *extra], dtype=np.float32), space.low, space.high)
+
+    def _state_names(self, robot: int):
+        return self.task.predator_states if self._role(robot) == "predator" else self.task.prey_states
+
+    # ------------------------------------------------------------------ API
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random, _ = seeding.np_random(seed)
+        self.world.reset(rng=self.np_random)
+        self.agents = list(self.possible_agents)
+        self._memory = {i: {} for i in range(len(self.scenario.robots))}
+        self._captured: set[int] = set()
+        self._steps = 0
+        self._controllers = {i: scripted(self.scenario.robots[i].controller, self.scenario.robots[i].difficulty)
+                             for i in self.scripted_prey}  # fmt: skip
+        self._sensed = {i: self._sense(i) for i in range(len(self.scenario.robots))}
+        observations = {a: self._observation(a, *self._sensed[self.robot_of[a]]) for a in self.agents}
+        infos = {a: self._agent_info(self.robot_of[a], {}, 0) for a in self.agents}
+        return observations, infos
+
+    def _agent_info(self, robot: int, terms: dict, captures: int) -> dict:
+        state = self._sensed[robot][2]
+        return {
+            "state": state, "state_name": self._state_names(robot)[state], "reward_terms": terms,
+            "sees_target": state in SEEN, "sees_target_close": state in SEEN_CLOSE, "captures": captures,
+        }  # fmt: skip
+
+    def step(self, actions: dict):
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for agent(s) {missing}; every agent in env.agents needs one")
+        for agent in self.agents:
+            action = actions[agent]
+            if not self._action_spaces[agent].contains(action):
+                raise ValueError(f"action of {agent} must be an integer in 0..{len(self.task.actions) - 1}, got {action!r}")
+            self.world.set_wheels(self.robot_of[agent], *wheel_commands(self.task.actions[int(action)], self.np_random))
+        for robot, controller in self._controllers.items():
+            commands = (0, 0) if robot in self._captured else controller.act(*self._sensed[robot][:2], self.np_random)
+            self.world.set_wheels(robot, *commands)
+        events = self.world.step()
+        self._steps += 1
+
+        captures = {i: 0 for i in self.predators}
+        newly = set()
+        for a, b in events.robot_contacts:
+            for pred, prey in ((a, b), (b, a)):
+                if pred in captures and prey in self.prey and prey not in self._captured and prey not in newly:
+                    captures[pred] += 1
+                    newly.add(prey)
+        self._captured |= newly
+        for prey in newly:
+            self.world.set_wheels(prey, 0, 0)
+        self._sensed = {i: self._sense(i) for i in range(len(self.scenario.robots))}
+        close_by = sum(self._sensed[p][2] in SEEN_CLOSE for p in self.predators)
+
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        all_caught = len(self._captured) == len(self.prey)
+        for agent in self.agents:
+            robot = self.robot_of[agent]
+            if robot in captures:
+                terms = self.task.predator_terms(self._sensed[robot][2], captures[robot])
+                terminations[agent] = all_caught
+            else:
+                terms = self.task.prey_terms(close_by, robot in newly)
+                terminations[agent] = robot in self._captured
+            observations[agent] = self._observation(agent, *self._sensed[robot])
+            rewards[agent] = float(sum(terms.values()))
+            truncations[agent] = self._steps >= self.max_steps
+            infos[agent] = self._agent_info(robot, terms, captures.get(robot, 0))
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        return observations, rewards, terminations, truncations, infos
+
+    @property
+    def captured(self) -> int:
+        """Prey captured so far in the episode."""
+        return len(self._captured)
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return compose(self.world, self.render_size)
+        return None
+
+    def close(self):
+        pass
+
+
+def parallel_env(**kwargs) -> PredatorPreyEnv:
+    """The ParallelEnv."""
+    return PredatorPreyEnv(**kwargs)
+
+
+def raw_env(**kwargs):
+    """The AEC version, without PettingZoo's order-enforcing wrapper's checks removed."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+def env(**kwargs):
+    """The AEC version, through ``parallel_to_aec``."""
+    return parallel_to_aec(parallel_env(**kwargs))

@@ -1,0 +1,61 @@
+"""Task 3 of the paper: a predator Robobo chasing a red prey Robobo.
+
+The predator's 12 states and rewards are the paper's; a learning prey gets the mirror table
+of its own (the predator seen far or close, left, centre or right; obstacles; nothing) and
+the mirror rewards: a reward for every step it survives, penalties when a predator sees it
+close and when it is captured. A capture is contact between a predator and a prey.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from marl_robobo.tasks.actions import CHASE_ACTIONS, Action
+from marl_robobo.tasks.perception import BlobStates, IRStates, target_states
+
+PREDATOR_STATES: tuple[str, ...] = target_states("prey")
+PREDATOR_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 20, 10, -10, -10, -10, -10, -10, -10)
+PREY_STATES: tuple[str, ...] = target_states("predator")
+SEEN = range(0, 6)  # state indices in which the target is in view
+SEEN_CLOSE = range(3, 6)
+
+
+@dataclass(frozen=True)
+class PreyRewards:
+    """The named reward terms of a learning prey."""
+
+    survive: float = 1.0  # every step it is not captured
+    seen_close: float = -5.0  # for each predator that sees it close
+    captured: float = -50.0
+
+
+@dataclass(frozen=True)
+class Chase:
+    """The predator's and the learning prey's tables; ``capture_reward`` (0 in the paper)
+    adds a term to a predator's reward when it captures a prey."""
+
+    ir: IRStates = IRStates()
+    blobs: BlobStates = BlobStates()
+    prey_rewards: PreyRewards = PreyRewards()
+    capture_reward: float = 0.0
+    name: str = "predator_prey"
+    predator_states: tuple[str, ...] = PREDATOR_STATES
+    prey_states: tuple[str, ...] = PREY_STATES
+    predator_rewards: tuple[float, ...] = PREDATOR_REWARDS
+    actions: tuple[Action, ...] = CHASE_ACTIONS
+    prey_colour: str = "red"
+    predator_colour: str = "yellow"
+
+    def predator_terms(self, state: int, captures: int) -> dict[str, float]:
+        terms = {"state": float(self.predator_rewards[state])}
+        if self.capture_reward:
+            terms["capture"] = self.capture_reward * captures
+        return terms
+
+    def prey_terms(self, seen_close_by: int, captured: bool) -> dict[str, float]:
+        r = self.prey_rewards
+        return {
+            "survive": 0.0 if captured else r.survive,
+            "seen_close": r.seen_close * seen_close_by,
+            "captured": r.captured if captured else 0.0,
+        }
