@@ -81,6 +81,8 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         last = metrics.iloc[-1]
         click.echo(f"{run_dir}: {len(metrics)} epochs, last cumulative reward {last.cumulative_reward:.1f}")
         runs.append((seed, run_dir))
+        if "role" in metrics and metrics.learning.any() and metrics.role.nunique() > 1:
+            click.echo(_cotraining_curves(metrics).to_string())
     if evaluate and spec.evaluation.scenarios:
         table = _evaluate_runs(spec, runs, steps)
         path = out / f"{spec.name}__evaluation.csv"
@@ -98,6 +100,15 @@ def _evaluate_runs(spec, runs, steps=None):
     ev = spec.evaluation
     steps = steps or ev.steps
     frames = []
+    if spec.task == "predator_prey":
+        from marl_robobo.multi import evaluate_chase
+
+        for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False):
+            for seed, run_dir in runs:
+                tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(run_dir.glob("q_table_*.json"))}
+                for policy in ("learned", "random"):
+                    frames.append(evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, spec.env, policy))
+        return pd.concat(frames, ignore_index=True)
     jobs = [(seed, TablePolicy(QTable.load(run_dir / "q_table.json"))) for seed, run_dir in runs]
     jobs += [(seed, baseline) for seed, _ in runs for baseline in (RandomPolicy(), BraitenbergPolicy())]
     for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False):
@@ -107,15 +118,31 @@ def _evaluate_runs(spec, runs, steps=None):
 
 
 def _summary(table):
+    if "agent" in table:
+        columns = ["prey_captured", "steps_to_first_capture", "seen_steps", "seen_close_steps", "longest_seen_run", "cumulative_reward"]
+        return table.groupby(["scenario", "policy", "agent"])[columns].mean().round(3)
     columns = ["cumulative_reward", "crashes", "contact_steps", "ir_near_max", "bad_decisions", "coverage"]
     if table["food_collected"].sum():
         columns = ["cumulative_reward", "crashes", "food_collected", "steps_to_all_food", "steps_per_food"]
     return table.groupby(["scenario", "policy"])[columns].median().round(3)
 
 
+def _cotraining_curves(metrics):
+    """Both sides' curves, one row per epoch: what each side earned, saw and caught."""
+    wide = metrics.pivot_table(index="epoch", columns="role", values=["cumulative_reward", "seen_steps"], aggfunc="mean")
+    wide.columns = [f"{role}_{name}" for name, role in wide.columns]
+    learning = metrics[metrics.learning].groupby("epoch").role.apply(lambda r: "+".join(sorted(set(r))))
+    captured = metrics.groupby("epoch").prey_captured.max()
+    return wide.assign(learning=learning, prey_captured=captured).round(1)
+
+
+TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
+
+
 @main.command()
-@click.argument("task", type=click.Choice(["obstacle_avoidance", "foraging"]))
-@click.option("--table", "table_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), help="A saved Q-table.")
+@click.argument("task", type=click.Choice(TASKS))
+@click.option("--table", "table_path", type=click.Path(exists=True, path_type=Path),
+              help="A saved Q-table; for predator-prey, a run directory (every agent's table) or one predator's table.")  # fmt: skip
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
 @click.option("--scenario", required=True, help="Scenario name or .toml file, trained on or not.")
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
@@ -128,11 +155,18 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
     from marl_robobo.evaluation import evaluate as run
     from marl_robobo.learning import QTableMismatch
 
-    chosen = _policy(policy, table_path)
     try:
-        table = run(chosen, task, _load(scenario), episodes, steps, seed, _env_options(env_options))
-    except QTableMismatch as err:
-        raise click.UsageError(str(err)) from None
+        if task == "predator_prey":
+            from marl_robobo.multi import evaluate_chase
+
+            if policy == "braitenberg":
+                raise click.UsageError("predator-prey has the baselines 'learned' and 'random'")
+            tables = _chase_tables(table_path) if policy == "learned" else {}
+            table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, _env_options(env_options), policy)
+        else:
+            table = run(_policy(policy, table_path), task, _load(scenario), episodes, steps, seed, _env_options(env_options))
+    except (QTableMismatch, KeyError) as err:
+        raise click.UsageError(str(err).strip("'\"")) from None
     click.echo(_summary(table).to_string())
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -141,8 +175,8 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
 
 
 @main.command()
-@click.argument("task", type=click.Choice(["obstacle_avoidance", "foraging"]))
-@click.option("--table", "table_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("task", type=click.Choice(TASKS))
+@click.option("--table", "table_path", type=click.Path(exists=True, path_type=Path))
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
 @click.option("--scenario", required=True)
 @click.option("--steps", type=click.IntRange(1), default=200, show_default=True)
@@ -156,6 +190,10 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
 
     from marl_robobo.training import ENVS
 
+    if task == "predator_prey":
+        frames = _render_chase(table_path, policy, _load(scenario), steps, seed, size, _env_options(env_options))
+        click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
+        return
     chosen = _policy(policy, table_path)
     env = ENVS[task](scenario=_load(scenario), max_steps=steps, render_mode="rgb_array", render_size=size,
                      **_env_options(env_options))  # fmt: skip
@@ -169,6 +207,41 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
         if terminated or truncated:
             break
     click.echo(f"wrote {save_video(frames, out, env.metadata['render_fps'])} ({len(frames)} frames)")
+
+
+def _chase_tables(path: Path | None) -> dict:
+    """Predator-prey tables by agent: every q_table_<agent>.json of a run directory, or one file."""
+    from marl_robobo.learning import QTable
+
+    if path is None:
+        raise click.UsageError("--policy learned needs --table: a run directory of `train predator_prey`, or a table")
+    files = sorted(path.glob("q_table_*.json")) if path.is_dir() else [path]
+    if not files:
+        raise click.UsageError(f"no q_table_<agent>.json in {path}")
+    return {f.stem[len("q_table_"):] if f.stem.startswith("q_table_") else "predator_0": QTable.load(f) for f in files}
+
+
+def _render_chase(table_path, policy, scenario, steps, seed, size, options):
+    import numpy as np
+
+    from marl_robobo.envs.predator_prey_v0 import parallel_env
+    from marl_robobo.learning import greedy_action
+
+    tables = _chase_tables(table_path) if policy == "learned" else {}
+    env = parallel_env(scenario=scenario, max_steps=steps, render_mode="rgb_array", render_size=size, **options)
+    rng = np.random.default_rng(seed)
+    observations, _ = env.reset(seed=seed)
+    frames = [env.render()]
+    for _ in tqdm(range(steps), desc="render predator_prey", unit="step", leave=False):
+        if not env.agents:
+            break
+        actions = {
+            a: greedy_action(tables[a].values[int(observations[a])], rng) if a in tables else int(rng.integers(6))
+            for a in env.agents
+        }
+        observations, *_ = env.step(actions)
+        frames.append(env.render())
+    return frames
 
 
 def _policy(name: str, table_path: Path | None):

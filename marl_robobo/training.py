@@ -72,14 +72,25 @@ class EvaluationSpec:
 
 
 @dataclass(frozen=True)
+class CoTrainingSpec:
+    """Who learns when predator and prey both learn: all at once, or one side at a time
+    for ``period`` epochs while the other side's policy stays frozen (greedy, no updates)."""
+
+    schedule: Literal["simultaneous", "alternating"] = "simultaneous"
+    period: int = field(default=1, metadata={"min": 0, "strict": True})
+    first: Literal["predator", "prey"] = "predator"
+
+
+@dataclass(frozen=True)
 class Protocol:
     name: str
-    task: Literal["obstacle_avoidance", "foraging"]
+    task: Literal["obstacle_avoidance", "foraging", "predator_prey"]
     stages: tuple[StageSpec, ...]
     description: str = ""
     learning: LearningSpec = LearningSpec()
     env: dict = field(default_factory=dict)  # options for the task's environment
     evaluation: EvaluationSpec = EvaluationSpec()
+    cotraining: CoTrainingSpec = CoTrainingSpec()
     source: str = field(default="<memory>", compare=False)
 
     @property
@@ -115,7 +126,11 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
     return protocol
 
 
-def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs) -> RoboboTaskEnv:
+def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):
+    if protocol.task == "predator_prey":
+        from marl_robobo.envs.predator_prey_v0 import parallel_env
+
+        return parallel_env(scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
     return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
 
 
@@ -167,6 +182,38 @@ class RunDirectory:
     checkpoint = property(lambda self: self.path / "checkpoint.json")
 
 
+def table_file(run: RunDirectory, agent: str) -> Path:
+    """Where a run keeps an agent's table: ``q_table.json`` for the single-robot tasks."""
+    return run.table if agent == SINGLE else run.path / f"q_table_{agent}.json"
+
+
+SINGLE = "agent"  # the one learner of a single-robot task
+
+
+def make_learners(protocol: Protocol, env, tables: dict[str, QTable]) -> dict[str, QLearningAgent]:
+    """One agent per learning robot, each owning its own table (given, or new and zero)."""
+    if protocol.task != "predator_prey":
+        return {SINGLE: make_agent(protocol, env, tables.get(SINGLE))}
+    spec = protocol.learning
+    cls = SarsaAgent if spec.algorithm == "sarsa" else QLearningAgent
+    learners = {}
+    for name in env.possible_agents:
+        task, states = env.agent_table_labels(name)
+        table = tables.get(name) or QTable(task, states, tuple(a.name for a in env.task.actions))
+        table.check_fits(task, states, [a.name for a in env.task.actions])
+        learners[name] = cls(table, spec.alpha, spec.gamma, spec.update_rule)
+    return learners
+
+
+def learning_sides(protocol: Protocol, epoch: int) -> set[str]:
+    """The roles whose agents learn in an epoch of a co-training schedule."""
+    co = protocol.cotraining
+    if co.schedule == "simultaneous":
+        return {"predator", "prey"}
+    first, second = co.first, "prey" if co.first == "predator" else "predator"
+    return {first if (epoch // co.period) % 2 == 0 else second}
+
+
 def train(
     protocol: Protocol,
     seed: int,
@@ -186,53 +233,54 @@ def train(
     run = RunDirectory(out_dir)
     config = {"protocol": _jsonable(dataclasses.asdict(protocol)), "seed": seed}
     rows: list[dict] = []
-    table = None
+    tables: dict[str, QTable] = {}
     done = 0
     if resume and run.checkpoint.exists():
         saved = json.loads(run.config.read_text())
         if saved != config:
             raise ValueError(f"{run.path} holds a run of another configuration; use another directory or resume=False")
-        done = json.loads(run.checkpoint.read_text())["completed_epochs"]
+        checkpoint = json.loads(run.checkpoint.read_text())
+        done = checkpoint["completed_epochs"]
         rows = pd.read_csv(run.metrics).to_dict("records") if done else []
-        table = QTable.load(run.table)
+        tables = {name: QTable.load(table_file(run, name)) for name in checkpoint["agents"]}
     else:
         run.path.mkdir(parents=True, exist_ok=True)
         write_json_atomic(run.config, config)
 
-    total_steps = sum(s.epochs * s.steps for s in protocol.stages)
-    done_steps = sum(r["steps_budget"] for r in rows)
-    bar = tqdm(total=total_steps, initial=done_steps, desc=f"{protocol.name} seed {seed}", unit="step",
-               disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
-    epoch = 0
-    agent = None
-    for stage_index, stage in enumerate(protocol.stages):
-        env = None
-        schedule = stage.epsilon.schedule()
-        for stage_epoch in range(stage.epochs):
-            if epoch < done:
-                epoch += 1
-                continue
-            if stop_after is not None and epoch >= stop_after:
-                bar.close()
-                return pd.DataFrame(rows)
-            if env is None:
-                env = make_env(protocol, stage.scenario, stage.steps)
-            if agent is None:
-                agent = make_agent(protocol, env, table)
-            agent.rng = np.random.default_rng(epoch_seed(seed, epoch, 1))
-            epsilon = schedule(stage_epoch)
-            metrics = run_epoch(env, agent, epsilon, epoch_seed(seed, epoch))
-            rows.append(
-                {"task": protocol.task, "protocol": protocol.name, "seed": seed, "stage": stage_index,
-                 "scenario": stage.scenario, "epoch": epoch, "stage_epoch": stage_epoch, "epsilon": epsilon,
-                 "steps_budget": stage.steps, **metrics.row()}
-            )  # fmt: skip
-            epoch += 1
-            agent.table.metadata.update(task=protocol.task, protocol=protocol.name, seed=seed, epochs=epoch)
-            agent.table.save(run.table)
-            write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
-            write_json_atomic(run.checkpoint, {"completed_epochs": epoch})
-            bar.update(stage.steps)
+    epochs = [(i, stage, k) for i, stage in enumerate(protocol.stages) for k in range(stage.epochs)]
+    bar = tqdm(total=sum(stage.steps for _, stage, _ in epochs), initial=sum(stage.steps for _, stage, _ in epochs[:done]),
+               desc=f"{protocol.name} seed {seed}", unit="step", disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+    learners = None
+    env, env_stage = None, None
+    for epoch, (stage_index, stage, stage_epoch) in enumerate(epochs):
+        if epoch < done:
+            continue
+        if stop_after is not None and epoch >= stop_after:
+            break
+        if env_stage != stage_index:
+            env, env_stage = make_env(protocol, stage.scenario, stage.steps), stage_index
+        if learners is None:
+            learners = make_learners(protocol, env, tables)
+        for k, learner in enumerate(learners.values()):
+            learner.rng = np.random.default_rng(epoch_seed(seed, epoch, 1 + k))
+        epsilon = stage.epsilon.schedule()(stage_epoch)
+        common = {"task": protocol.task, "protocol": protocol.name, "seed": seed, "stage": stage_index,
+                  "scenario": stage.scenario, "epoch": epoch, "stage_epoch": stage_epoch, "epsilon": epsilon,
+                  "steps_budget": stage.steps}  # fmt: skip
+        if protocol.task == "predator_prey":
+            from marl_robobo.multi import run_chase_epoch
+
+            sides = learning_sides(protocol, epoch)
+            for row in run_chase_epoch(env, learners, epsilon, epoch_seed(seed, epoch), sides):
+                rows.append({**common, **row})
+        else:
+            rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
+        for name, learner in learners.items():
+            learner.table.metadata.update(protocol=protocol.name, seed=seed, epochs=epoch + 1)
+            learner.table.save(table_file(run, name))
+        write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
+        write_json_atomic(run.checkpoint, {"completed_epochs": epoch + 1, "agents": list(learners)})
+        bar.update(stage.steps)
     bar.close()
     return pd.DataFrame(rows)
 

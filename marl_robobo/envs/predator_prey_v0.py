@@ -165,6 +165,11 @@ class PredatorPreyEnv(ParallelEnv):
         space = self._observation_spaces[agent]
         return np.clip(np.array([*readings, *extra], dtype=np.float32), space.low, space.high)
 
+    def agent_table_labels(self, agent: str) -> tuple[str, tuple[str, ...]]:
+        """The task name and state labels of an agent's Q-table."""
+        role = self._role(self.robot_of[agent])
+        return f"predator_prey.{role}", self._state_names(self.robot_of[agent])
+
     def _state_names(self, robot: int):
         return self.task.predator_states if self._role(robot) == "predator" else self.task.prey_states
 

@@ -1,0 +1,95 @@
+"""One epoch of predator-prey with a Q-table per learning agent, and its per-agent metrics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from marl_robobo.learning import SarsaAgent
+
+
+def run_chase_epoch(
+    env, learners: dict, epsilon: float, seed: int, learning_sides: set[str], frozen_epsilon: float = 0.0
+) -> list[dict]:
+    """Run one episode of the parallel env; the agents of ``learning_sides`` learn, the others
+    act on frozen tables with ``frozen_epsilon`` (0: greedy; 1: uniformly random, the random
+    baseline). Returns one metrics row per agent."""
+    observations, infos = env.reset(seed=seed)
+    role = {a: a.split("_")[0] for a in env.possible_agents}
+    learns = {a: role[a] in learning_sides for a in env.possible_agents}
+    eps = {a: epsilon if learns[a] else frozen_epsilon for a in env.possible_agents}
+    stats = {a: {"cumulative_reward": 0.0, "seen_steps": 0, "seen_close_steps": 0, "longest_seen_run": 0,
+                 "captures": 0, "steps_to_first_capture": math.nan, "steps": 0} for a in env.possible_agents}  # fmt: skip
+    runs = {a: 0 for a in env.possible_agents}
+    actions = {a: learners[a].act(int(observations[a]), eps[a]) for a in env.agents}
+    step = 0
+    while env.agents:
+        next_obs, rewards, terminations, truncations, infos = env.step(actions)
+        step += 1
+        next_actions = {}
+        for agent in next_obs:
+            learner, s, a = learners[agent], int(observations[agent]), actions[agent]
+            s2, done = int(next_obs[agent]), terminations[agent]
+            a2 = learner.act(s2, eps[agent])
+            if learns[agent]:
+                if isinstance(learner, SarsaAgent):
+                    learner.update(s, a, rewards[agent], s2, done, a2)
+                else:
+                    learner.update(s, a, rewards[agent], s2, done)
+            st, info = stats[agent], infos[agent]
+            st["steps"] += 1
+            st["cumulative_reward"] += rewards[agent]
+            runs[agent] = runs[agent] + 1 if info["sees_target"] else 0
+            st["seen_steps"] += info["sees_target"]
+            st["seen_close_steps"] += info["sees_target_close"]
+            st["longest_seen_run"] = max(st["longest_seen_run"], runs[agent])
+            st["captures"] += info["captures"]
+            if info["captures"] and math.isnan(st["steps_to_first_capture"]):
+                st["steps_to_first_capture"] = step
+            next_actions[agent] = a2
+        observations = next_obs
+        actions = {a: next_actions[a] for a in env.agents}
+    captured = env.captured
+    return [
+        {"agent": a, "role": role[a], "learning": learns[a], **stats[a], "prey_captured": captured}
+        for a in env.possible_agents
+    ]
+
+
+def chase_metrics_summary(rows) -> dict:
+    """Means of the predators' rows: what the paper's Fig. 3 plots."""
+    keys = ("seen_steps", "seen_close_steps", "longest_seen_run", "cumulative_reward", "captures")
+    return {k: float(np.mean([r[k] for r in rows if r["role"] == "predator"])) for k in keys}
+
+
+def evaluate_chase(
+    tables: dict, scenario, episodes: int, steps: int, seed: int = 0, env_options: dict | None = None, policy: str = "learned"
+):
+    """Greedy evaluation of predator-prey tables (``policy="learned"``), or of uniformly
+    random agents (``policy="random"``, tables may be empty); one row per episode and agent."""
+    import pandas as pd
+
+    from marl_robobo.envs.predator_prey_v0 import parallel_env
+    from marl_robobo.learning import QLearningAgent, QTable
+    from marl_robobo.training import epoch_seed
+
+    env = parallel_env(scenario=scenario, max_steps=steps, **(env_options or {}))
+    learners = {}
+    for k, agent in enumerate(env.possible_agents):
+        task, states = env.agent_table_labels(agent)
+        labels = [a.name for a in env.task.actions]
+        table = tables.get(agent) if policy == "learned" else QTable(task, states, labels)
+        if table is None:
+            raise KeyError(f"no table for agent {agent!r}; tables are given for {sorted(tables)}")
+        table.check_fits(task, states, labels)
+        learners[agent] = QLearningAgent(table)
+    rows = []
+    for episode in range(episodes):
+        for k, learner in enumerate(learners.values()):
+            learner.rng = np.random.default_rng(epoch_seed(seed, episode, 10 + k))
+        frozen = 0.0 if policy == "learned" else 1.0
+        for row in run_chase_epoch(env, learners, 0.0, epoch_seed(seed, episode, 3), set(), frozen):
+            rows.append({"task": "predator_prey", "scenario": env.scenario.name, "policy": policy, "seed": seed,
+                         "episode": episode, **row})  # fmt: skip
+    return pd.DataFrame(rows)
