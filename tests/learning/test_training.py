@@ -49,7 +49,7 @@ def test_training_writes_the_run_directory(tmp_path):
 def test_resume_after_an_interruption_ends_as_an_uninterrupted_run(tmp_path):
     whole = train(tiny("foraging"), seed=5, out_dir=tmp_path / "whole", progress=False)
     train(tiny("foraging"), seed=5, out_dir=tmp_path / "cut", progress=False, stop_after=1)
-    assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text()) == {"completed_epochs": 1}
+    assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text()) == {"completed_epochs": 1, "agents": ["agent"]}
     resumed = train(tiny("foraging"), seed=5, out_dir=tmp_path / "cut", progress=False)
     pd.testing.assert_frame_equal(whole, resumed)
     a, b = (QTable.load(tmp_path / d / "q_table.json").values for d in ("whole", "cut"))
@@ -66,3 +66,14 @@ def test_same_seed_same_run(tmp_path):
     a = train(tiny(), seed=2, out_dir=tmp_path / "a", progress=False)
     b = train(tiny(), seed=2, out_dir=tmp_path / "b", progress=False)
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_predator_prey_resume_keeps_every_agents_table(tmp_path):
+    protocol = load_protocol("predator_prey_cotrain").scaled(epochs=3, steps=20)
+    whole = train(protocol, seed=1, out_dir=tmp_path / "whole", progress=False)
+    train(protocol, seed=1, out_dir=tmp_path / "cut", progress=False, stop_after=2)
+    resumed = train(protocol, seed=1, out_dir=tmp_path / "cut", progress=False)
+    pd.testing.assert_frame_equal(whole, resumed)
+    for agent in ("predator_0", "prey_0"):
+        a, b = (QTable.load(tmp_path / d / f"q_table_{agent}.json").values for d in ("whole", "cut"))
+        assert np.array_equal(a, b)
