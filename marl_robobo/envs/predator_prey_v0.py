@@ -201,10 +201,11 @@ class PredatorPreyEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for agent(s) {missing}; every agent in env.agents needs one")
+        n_actions = len(self.task.actions)
         for agent in self.agents:
             action = actions[agent]
-            if not self._action_spaces[agent].contains(action):
-                raise ValueError(f"action of {agent} must be an integer in 0..{len(self.task.actions) - 1}, got {action!r}")
+            if not isinstance(action, (int, np.integer)) or not 0 <= action < n_actions:
+                raise ValueError(f"action of {agent} must be an integer in 0..{n_actions - 1}, got {action!r}")
             self.world.set_wheels(self.robot_of[agent], *wheel_commands(self.task.actions[int(action)], self.np_random))
         for robot, controller in self._controllers.items():
             commands = (0, 0) if robot in self._captured else controller.act(*self._sensed[robot][:2], self.np_random)

@@ -22,7 +22,16 @@ from marl_robobo.sim import geometry
 from marl_robobo.sim.scenario import DriveSpec
 
 COMMAND_LIMIT = 100
-_ARC_LIMIT = 1e4  # m: arcs of a larger radius are driven as straight lines  # wheel commands are integers in -100..100, as on the robot
+_ARC_LIMIT = 1e4  # m: arcs of a larger radius are driven as straight lines
+
+# aim() runs for every robot at every control step. pymunk's bodies route attribute writes
+# through a typing mixin's __setattr__, which doubles their cost; the properties' own
+# setters do the same work without it.
+_set_position = pymunk.Body.position.fset
+_set_velocity = pymunk.Body.velocity.fset
+_set_angle = pymunk.Body.angle.fset
+_set_angular_velocity = pymunk.Body.angular_velocity.fset
+_set_anchor_a = pymunk.PivotJoint.anchor_a.fset  # wheel commands are integers in -100..100, as on the robot
 # CoppeliaSim's Robobo motor: steady wheel speed in deg/s for a command v in 0..100.
 _COPPELIASIM_CUBIC = (1.646e-6, -2.85e-3, 6.649, 51.14)
 
@@ -83,23 +92,25 @@ class Robot:
 
     def aim(self) -> None:
         """Set the control body moving along the arc the held commands drive from the current pose."""
-        x, y = self.body.position
-        heading = self.body.angle
-        control = self.control
+        body, control = self.body, self.control
+        x, y = body.position
+        heading = body.angle
         # The control body's angle stays 0: its local frame is the world's, up to translation.
         if abs(self.turn_rate) * _ARC_LIMIT > abs(self.forward_speed):
             radius = self.forward_speed / self.turn_rate  # m, positive: centre to the left
             cx, cy = x - radius * math.sin(heading), y + radius * math.cos(heading)
-            control.position = (cx, cy)
+            _set_position(control, (cx, cy))
             if self._straight:
-                control.velocity, self._straight = (0.0, 0.0), False
-            self.pivot.anchor_a = (x - cx, y - cy)
+                _set_velocity(control, (0.0, 0.0))
+                self._straight = False
+            _set_anchor_a(self.pivot, (x - cx, y - cy))
         else:  # a straight line: the centre of rotation is out of reach
-            control.position = (x, y)
-            control.velocity = (self.forward_speed * math.cos(heading), self.forward_speed * math.sin(heading))
-            self.pivot.anchor_a, self._straight = (0.0, 0.0), True
-        control.angular_velocity = self.turn_rate
-        control.angle = 0.0
+            _set_position(control, (x, y))
+            _set_velocity(control, (self.forward_speed * math.cos(heading), self.forward_speed * math.sin(heading)))
+            _set_anchor_a(self.pivot, (0.0, 0.0))
+            self._straight = True
+        _set_angular_velocity(control, self.turn_rate)
+        _set_angle(control, 0.0)
 
     @property
     def pose(self) -> tuple[float, float, float]:

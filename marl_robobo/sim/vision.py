@@ -1,8 +1,12 @@
 """Colour-blob detection with OpenCV, for simulated frames and real phone frames alike.
 
-A frame is an ordinary BGR ``uint8`` image. Each colour is one or more HSV ranges (red needs
-two, since its hue wraps around 0); the largest connected blob of a colour is reported with
-its centroid, area and bounding box.
+A frame is an ordinary BGR ``uint8`` image. Each colour is one or more HSV ranges; the
+largest connected blob of a colour is reported with its centroid, area and bounding box.
+
+Red's hue wraps around 0 (it spans 170..179 and 0..10 in OpenCV's scale). Rather than two
+ranges, red is thresholded on the HSV of the frame with its red and blue channels exchanged,
+where every hue h becomes 120 - h (mod 180) and red lies whole around 120: one ``inRange``
+instead of two and an ``or``, for the same pixels up to OpenCV's rounding of hue.
 """
 
 from __future__ import annotations
@@ -24,15 +28,19 @@ class HSVRange:
 
 @dataclass(frozen=True)
 class ColourThreshold:
+    """HSV ranges of one colour. With ``reflected``, the ranges apply to the HSV of the frame
+    with red and blue exchanged (hue 120 - h), where a red does not wrap around 0."""
+
     name: str
     ranges: tuple[HSVRange, ...]
     min_area: int = 1  # px: smaller blobs are noise
+    reflected: bool = False
 
 
 #: Thresholds that suit the simulator's colours and typical indoor phone frames.
 DEFAULT_THRESHOLDS: dict[str, ColourThreshold] = {
     "green": ColourThreshold("green", (HSVRange((40, 80, 40), (85, 255, 255)),)),
-    "red": ColourThreshold("red", (HSVRange((0, 100, 40), (10, 255, 255)), HSVRange((170, 100, 40), (179, 255, 255)))),
+    "red": ColourThreshold("red", (HSVRange((110, 100, 40), (130, 255, 255)),), reflected=True),  # hue 170..10
     "blue": ColourThreshold("blue", (HSVRange((95, 100, 40), (130, 255, 255)),)),
     "yellow": ColourThreshold("yellow", (HSVRange((20, 100, 40), (35, 255, 255)),)),
 }
@@ -92,9 +100,15 @@ class BlobDetector:
         if unknown:
             raise KeyError(f"no HSV threshold for colour(s) {unknown}; known: {sorted(table)}")
         self.thresholds = tuple(table[c] for c in colours)
+        self._plain = any(not t.reflected for t in self.thresholds)
+        self._reflected = any(t.reflected for t in self.thresholds)
 
     def detect(self, frame_bgr: np.ndarray) -> dict[str, Blob | None]:
         if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3 or frame_bgr.dtype != np.uint8:
             raise ValueError(f"expected a BGR uint8 image of shape (H, W, 3), got {frame_bgr.dtype} {frame_bgr.shape}")
-        hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
-        return {t.name: largest_blob(colour_mask(hsv, t), t.name, t.min_area) for t in self.thresholds}
+        hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV) if self._plain else None
+        reflected = cv2.cvtColor(frame_bgr, cv2.COLOR_RGB2HSV) if self._reflected else None
+        return {
+            t.name: largest_blob(colour_mask(reflected if t.reflected else hsv, t), t.name, t.min_area)
+            for t in self.thresholds
+        }

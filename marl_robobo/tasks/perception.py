@@ -74,20 +74,22 @@ class IRStates:
         groups = {k: _indices(getattr(self, k)) for k in ("front", "left", "right", "back_left", "back_right", "back_both")}
         object.__setattr__(self, "_groups", groups)
 
-    def strongest(self, readings: np.ndarray, group: str) -> float:
-        idx = self._groups[group]
-        return float(readings[idx].max()) if idx else 0.0
+    def strongest(self, readings, group: str) -> float:
+        """The highest reading of a group's sensors (0 for an empty group)."""
+        values = readings.tolist() if isinstance(readings, np.ndarray) else readings
+        return max((values[i] for i in self._groups[group]), default=0.0)
 
     def classify(self, readings: np.ndarray) -> Obstacle:
         """The obstacle state of eight IR readings (in IR_NAMES order)."""
         t = self.threshold
-        left, right = self.strongest(readings, "left"), self.strongest(readings, "right")
-        if self.strongest(readings, "front") > t or (left > t and right > t):
+        values = readings.tolist()  # plain floats: cheaper to compare than NumPy scalars
+        left, right = self.strongest(values, "left"), self.strongest(values, "right")
+        if self.strongest(values, "front") > t or (left > t and right > t):
             return Obstacle.FRONT
         if left > t or right > t:
             return Obstacle.LEFT if left >= right else Obstacle.RIGHT
-        back_left, back_right = self.strongest(readings, "back_left") > t, self.strongest(readings, "back_right") > t
-        if self.strongest(readings, "back_both") > t or (back_left and back_right):
+        back_left, back_right = self.strongest(values, "back_left") > t, self.strongest(values, "back_right") > t
+        if self.strongest(values, "back_both") > t or (back_left and back_right):
             return Obstacle.BACK_BOTH
         if back_left:
             return Obstacle.BACK_LEFT
@@ -96,7 +98,7 @@ class IRStates:
         return Obstacle.NONE
 
     def near_maximum(self, readings: np.ndarray) -> bool:
-        return bool(readings.max() >= self.near_max)
+        return max(readings.tolist()) >= self.near_max
 
 
 @dataclass(frozen=True)

@@ -56,3 +56,16 @@ def test_bad_frames_and_colours_are_clear_errors():
         BlobDetector().detect(np.zeros((10, 10), np.uint8))
     with pytest.raises(KeyError, match="no HSV threshold"):
         BlobDetector(("purple",))
+
+
+def test_reflected_red_selects_what_two_wrapped_ranges_select():
+    # Every 8-bit colour, thresholded both ways: the same pixels up to OpenCV's rounding of hue.
+    v = np.arange(0, 256, 3, dtype=np.uint8)
+    b, g, r = np.meshgrid(v, v, v, indexing="ij")
+    frame = np.stack([b, g, r], -1).reshape(-1, len(v), 3)
+    hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
+    wrapped = cv2.inRange(hsv, (0, 100, 40), (10, 255, 255)) | cv2.inRange(hsv, (170, 100, 40), (179, 255, 255))
+    red = BlobDetector(("red",)).thresholds[0]
+    reflected = cv2.inRange(cv2.cvtColor(frame, cv2.COLOR_RGB2HSV), red.ranges[0].lower, red.ranges[0].upper)
+    assert wrapped.sum() > 0
+    assert (wrapped != reflected).sum() / (wrapped > 0).sum() < 0.01
