@@ -12,9 +12,33 @@ from marl_robobo.sim import World, builtin_scenarios, load_scenario
 from marl_robobo.sim.render import compose, save_video
 
 
+TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
+
+
 @click.group()
 def main() -> None:
     """Learn Robobo behaviours in simulation and carry them to real robots."""
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"), show_default=True)
+@click.option("--task", "tasks", multiple=True, type=click.Choice(TASKS), help="Tasks to run; repeat for several. Default: all three.")
+@click.option("--seeds", type=click.IntRange(1), default=3, show_default=True)
+@click.option("--workers", type=click.IntRange(1), help="Processes to train in. Default: one per core.")
+@click.option("--epochs", type=click.IntRange(1), help="Cut every stage to this many epochs (a smoke run).")
+@click.option("--steps", type=click.IntRange(1), help="Cut every epoch and evaluation episode to this many steps.")
+@click.option("--episodes", type=click.IntRange(1), help="Evaluation episodes per scenario and seed.")
+def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
+    """Train all three tasks of the paper over several seeds, remake its figures, write a report.
+
+    Writes OUT/report.md (the paper's claims beside this run's, with the learned Q-tables),
+    OUT/figures/*.png, OUT/metrics_<task>.csv and OUT/evaluation_<task>.csv (tidy tables),
+    OUT/agent_<task>.gif and every run directory under OUT/runs/.
+    """
+    from marl_robobo.reproduce import reproduce as run
+
+    report = run(out, tuple(tasks) or tuple(TASKS), seeds, workers, epochs, steps, episodes)
+    click.echo(f"wrote {report}")
 
 
 @main.command()
@@ -84,37 +108,13 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         if "role" in metrics and metrics.learning.any() and metrics.role.nunique() > 1:
             click.echo(_cotraining_curves(metrics).to_string())
     if evaluate and spec.evaluation.scenarios:
-        table = _evaluate_runs(spec, runs, steps)
+        from marl_robobo.evaluation import evaluate_runs
+
+        table = evaluate_runs(spec, runs, steps)
         path = out / f"{spec.name}__evaluation.csv"
         table.to_csv(path, index=False)
         click.echo(_summary(table).to_string())
         click.echo(f"wrote {path}")
-
-
-def _evaluate_runs(spec, runs, steps=None):
-    import pandas as pd
-
-    from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, TablePolicy, evaluate
-    from marl_robobo.learning import QTable
-
-    ev = spec.evaluation
-    steps = steps or ev.steps
-    frames = []
-    if spec.task == "predator_prey":
-        from marl_robobo.multi import evaluate_chase
-
-        for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False):
-            for seed, run_dir in runs:
-                tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(run_dir.glob("q_table_*.json"))}
-                for policy in ("learned", "random"):
-                    frames.append(evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, spec.env, policy))
-        return pd.concat(frames, ignore_index=True)
-    jobs = [(seed, TablePolicy(QTable.load(run_dir / "q_table.json"))) for seed, run_dir in runs]
-    jobs += [(seed, baseline) for seed, _ in runs for baseline in (RandomPolicy(), BraitenbergPolicy())]
-    for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False):
-        for seed, policy in jobs:
-            frames.append(evaluate(policy, spec.task, scenario, ev.episodes, steps, seed=1000 + seed, env_options=spec.env))
-    return pd.concat(frames, ignore_index=True)
 
 
 def _summary(table):
@@ -134,9 +134,6 @@ def _cotraining_curves(metrics):
     learning = metrics[metrics.learning].groupby("epoch").role.apply(lambda r: "+".join(sorted(set(r))))
     captured = metrics.groupby("epoch").prey_captured.max()
     return wide.assign(learning=learning, prey_captured=captured).round(1)
-
-
-TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
 
 
 @main.command()

@@ -96,3 +96,32 @@ def evaluate(
                 break
         rows.append({"task": task, "scenario": env.scenario.name, "policy": policy.name, "seed": seed, "episode": episode, **metrics.row()})
     return pd.DataFrame(rows)
+
+
+def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = True) -> pd.DataFrame:
+    """Greedy evaluation of the tables of finished runs ``[(seed, run_dir), ...]`` on the
+    protocol's evaluation scenarios, beside the baselines (random, and Braitenberg for the
+    single-robot tasks), with the same seeds; one row per episode (and agent)."""
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    ev = protocol.evaluation
+    steps = steps or ev.steps
+    frames = []
+    for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False, disable=not progress):
+        for seed, run_dir in runs:
+            run_dir = Path(run_dir)
+            if protocol.task == "predator_prey":
+                from marl_robobo.multi import evaluate_chase
+
+                tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(run_dir.glob("q_table_*.json"))}
+                for policy in ("learned", "random"):
+                    frames.append(evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy))
+                continue
+            policies = [TablePolicy(QTable.load(run_dir / "q_table.json")), RandomPolicy(), BraitenbergPolicy()]
+            for policy in policies:
+                frames.append(evaluate(policy, protocol.task, scenario, ev.episodes, steps, 1000 + seed, protocol.env))
+    table = pd.concat(frames, ignore_index=True)
+    table.insert(1, "protocol", protocol.name)
+    return table

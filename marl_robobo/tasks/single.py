@@ -34,8 +34,13 @@ _OA_STATE_OF = {
     Obstacle.BACK_BOTH: 5,
     Obstacle.NONE: 6,
 }
-#: Turning towards the side where the obstacle is, instead of away: the paper's bad decision.
-_BAD_DECISIONS = {(1, "up_left"), (2, "up_right"), (3, "back_left"), (4, "back_right")}
+#: The paper's bad decision: turning towards the side where the obstacle is, instead of away.
+#: With an obstacle ahead on one side, that is any move that swings the front towards it
+#: (forwards on an arc to that side, or reversing with the front swinging that way); with an
+#: obstacle behind on one side, reversing towards it.
+_BAD_DECISIONS = {
+    (1, "up_left"), (1, "back_right"), (2, "up_right"), (2, "back_left"), (3, "back_left"), (4, "back_right"),
+}  # fmt: skip
 
 FORAGING_STATES: tuple[str, ...] = target_states("target")
 FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
@@ -61,8 +66,9 @@ class ObstacleAvoidance:
     ``collision_reward`` (off by default) is added in every step the body touches a wall or an
     obstacle: the paper's reward costs a contact no more than a wall 15 cm away.
     ``coverage_reward`` (off by default) pays for each free 10 cm cell entered for the first
-    time in the episode: circling in free space, which the paper's reward and the progress
-    term both pay for, earns nothing after the first lap.
+    time in the episode, driving forwards: circling in free space, which the paper's reward
+    and the progress term both pay for, earns nothing after the first lap, and neither does
+    shuttling back and forth in front of a wall.
     """
 
     ir: IRStates = IRStates()
@@ -86,7 +92,7 @@ class ObstacleAvoidance:
         if self.collision_reward:
             terms["collision"] = self.collision_reward * step.contact
         if self.coverage_reward:
-            terms["coverage"] = self.coverage_reward * step.new_cells
+            terms["coverage"] = self.coverage_reward * step.new_cells if step.forward > 0 else 0.0
         return terms
 
     def bad_decision(self, state: int, action: Action) -> bool:

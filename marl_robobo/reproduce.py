@@ -1,0 +1,256 @@
+"""``marl-robobo reproduce``: the paper's three tasks over several seeds, its figures and a report.
+
+Runs every protocol of the chosen tasks for every seed, in parallel over the local cores;
+evaluates the greedy policies beside the baselines; redraws the paper's figures as learning
+curves averaged over seeds; saves a GIF of each trained agent; writes ``report.md``, the
+paper's claims beside what this run measured, with the learned greedy Q-tables.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure
+from marl_robobo.learning import QTable
+from marl_robobo.training import load_protocol, train
+
+#: The paper's protocol of each task first, then the variants drawn beside it.
+PROTOCOLS: dict[str, tuple[str, ...]] = {
+    "obstacle_avoidance": ("obstacle_avoidance", "obstacle_avoidance_explore"),
+    "foraging": ("foraging", "foraging_eat"),
+    "predator_prey": ("predator_prey", "predator_prey_capture", "predator_prey_cotrain"),
+}
+
+#: What the paper reports, per task (see the reference notes on the tasks).
+PAPER_CLAIMS: dict[str, str] = {
+    "obstacle_avoidance": (
+        "Cumulative reward falls in the first epochs, then rises. Crashes were very low on map (i), rose on "
+        "map (ii) and fell on map (iii); bad decisions fell slightly on map (i) and stayed level on the others. "
+        "The authors call the result below expectations."
+    ),
+    "foraging": (
+        "Cumulative reward rises linearly; after learning all food is collected (the paper stopped at 6 of 7, "
+        "its placement put food outside the arena), in a little over half of the 1000 steps; steps per food fall."
+    ),
+    "predator_prey": (
+        "Cumulative reward falls in the first half and rises in the last five epochs; the steps the prey is "
+        "seen, seen close, and seen consecutively all grow over the epochs; the predator learns to follow the prey."
+    ),
+}
+
+
+def _train_job(protocol_name: str, seed: int, out: str, epochs: int | None, steps: int | None) -> tuple[str, int, str]:
+    protocol = load_protocol(protocol_name)
+    if epochs or steps:
+        protocol = protocol.scaled(epochs, steps)
+    run_dir = Path(out) / "runs" / f"{protocol.name}__seed{seed}"
+    train(protocol, seed, run_dir, progress=False)
+    return protocol_name, seed, str(run_dir)
+
+
+def _evaluate_job(protocol_name: str, runs: list, epochs: int | None, steps: int | None, episodes: int | None) -> pd.DataFrame:
+    import dataclasses
+
+    from marl_robobo.evaluation import evaluate_runs
+
+    protocol = load_protocol(protocol_name)
+    if episodes:
+        protocol = dataclasses.replace(protocol, evaluation=dataclasses.replace(protocol.evaluation, episodes=episodes))
+    return evaluate_runs(protocol, runs, steps, progress=False)
+
+
+def reproduce(
+    out: str | Path = "results",
+    tasks: tuple[str, ...] = tuple(PROTOCOLS),
+    seeds: int = 3,
+    workers: int | None = None,
+    epochs: int | None = None,
+    steps: int | None = None,
+    episodes: int | None = None,
+    gif_steps: int = 120,
+    progress: bool = True,
+) -> Path:
+    """Train, evaluate, plot and report into ``out``; returns the path of ``report.md``.
+
+    ``epochs``, ``steps`` and ``episodes`` cut the protocols down (a smoke run); left out,
+    every protocol runs as written.
+    """
+    out = Path(out)
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    workers = workers or os.cpu_count() or 1
+    jobs = [(p, s) for task in tasks for p in PROTOCOLS[task] for s in range(seeds)]
+    runs: dict[str, list[tuple[int, str]]] = {}
+    with ProcessPoolExecutor(workers) as pool:
+        futures = [pool.submit(_train_job, p, s, str(out), epochs, steps) for p, s in jobs]
+        for future in tqdm(as_completed(futures), total=len(futures), desc="training", unit="run", disable=not progress):
+            name, seed, run_dir = future.result()
+            runs.setdefault(name, []).append((seed, run_dir))
+        for name in runs:
+            runs[name].sort()
+        futures = {pool.submit(_evaluate_job, name, runs[name], epochs, steps, episodes): name for name in runs}
+        evaluations = {}
+        for future in tqdm(as_completed(futures), total=len(futures), desc="evaluating", unit="protocol", disable=not progress):
+            evaluations[futures[future]] = future.result()
+
+    metrics = {}
+    for task in tasks:
+        metrics[task] = pd.concat([pd.read_csv(Path(d) / "metrics.csv") for p in PROTOCOLS[task] for _, d in runs[p]])
+        metrics[task].to_csv(out / f"metrics_{task}.csv", index=False)
+        pd.concat([evaluations[p] for p in PROTOCOLS[task]]).to_csv(out / f"evaluation_{task}.csv", index=False)
+
+    figures = _draw_figures(out / "figures", metrics, evaluations, tasks, progress)
+    gifs = _render_agents(out, runs, tasks, gif_steps)
+    return _write_report(out, tasks, metrics, evaluations, runs, figures, gifs)
+
+
+def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[str, list[Path]]:
+    import matplotlib.pyplot as plt
+
+    drawn: dict[str, list[Path]] = {t: [] for t in tasks}
+    for figure in tqdm(FIGURES, desc="figures", unit="figure", disable=not progress):
+        task = figure.protocol
+        if task not in tasks:
+            continue
+        table = metrics[task]
+        protocols = PROTOCOLS[task]
+        own = table[table.protocol == protocols[0]]
+        compare = {p: table[table.protocol == p] for p in protocols[1:]}
+        if figure.by_stage:  # one curve per map already; the variant gets its own figure
+            for protocol in protocols:
+                fig = plot_figure(figure, table[table.protocol == protocol])
+                fig.axes[0].set_title(f"{figure.title} ({protocol})")
+                path = folder / f"{figure.name}_{protocol}.png"
+                fig.savefig(path, dpi=110)
+                plt.close(fig)
+                drawn[task].append(path)
+            continue
+        fig = plot_figure(figure, own, compare)
+        path = folder / f"{figure.name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        drawn[task].append(path)
+    baselines = {
+        "obstacle_avoidance": ("coverage", "share of free cells visited", "Greedy evaluation: coverage"),
+        "foraging": ("food_collected", "food items eaten", "Greedy evaluation: food collected"),
+        "predator_prey": ("prey_captured", "prey captured per episode", "Greedy evaluation: captures"),
+    }
+    for task in tasks:
+        for protocol in PROTOCOLS[task]:
+            ev = evaluations[protocol]
+            if task == "predator_prey":
+                ev = ev[ev.agent.str.startswith("predator")]
+            metric, ylabel, title = baselines[task]
+            fig = plot_baselines(ev, metric, ylabel, f"{title} ({protocol})")
+            path = folder / f"baselines_{protocol}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            drawn[task].append(path)
+            if task == "obstacle_avoidance":
+                fig = plot_baselines(ev, "crashes", "crashes per episode", f"Greedy evaluation: crashes ({protocol})")
+                path = folder / f"baselines_crashes_{protocol}.png"
+                fig.savefig(path, dpi=110)
+                plt.close(fig)
+                drawn[task].append(path)
+    return drawn
+
+
+def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    gifs = {}
+    renders = {
+        "obstacle_avoidance": ("obstacle_avoidance_explore", "q_table.json", "oa_maze"),
+        "foraging": ("foraging_eat", "q_table.json", "foraging"),
+        "predator_prey": ("predator_prey_capture", "", "predator_prey"),
+    }
+    for task in tasks:
+        protocol, table, scenario = renders[task]
+        seed, run_dir = runs[protocol][0]
+        path = out / f"agent_{task}.gif"
+        table_path = str(Path(run_dir) / table) if table else run_dir
+        result = CliRunner().invoke(
+            main, ["render", task, "--table", table_path, "--scenario", scenario, "--steps", str(steps),
+                   "--size", "240", "--out", str(path)],  # fmt: skip
+        )
+        if result.exit_code != 0:
+            raise RuntimeError(f"rendering {task} failed: {result.output}")
+        gifs[task] = path
+    return gifs
+
+
+def _qtable_markdown(table: QTable) -> str:
+    header = "| state | " + " | ".join(table.actions) + " | greedy |\n|---|" + "---|" * (len(table.actions) + 1) + "\n"
+    rows = []
+    for state, values in zip(table.states, table.values):
+        best = int(np.argmax(values))
+        cells = [f"**{v:.1f}**" if i == best else f"{v:.1f}" for i, v in enumerate(values)]
+        rows.append(f"| {state} | " + " | ".join(cells) + f" | {table.actions[best]} |")
+    return header + "\n".join(rows) + "\n"
+
+
+def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
+    lines = []
+    for protocol in PROTOCOLS[task]:
+        runs = metrics[metrics.protocol == protocol]
+        ev = evaluations[protocol]
+        seeds = runs.seed.nunique()
+        if task == "obstacle_avoidance":
+            summary = ev.groupby(["scenario", "policy"])[["crashes", "coverage"]].mean().unstack("policy")
+            lines.append(f"**{protocol}** ({seeds} seeds). Greedy evaluation, mean crashes per episode and coverage:\n")
+            lines.append(summary.round(3).to_markdown() + "\n")
+        elif task == "foraging":
+            done = ev.assign(all_food=ev.food_collected == ev.food_collected.max())
+            summary = done.groupby("policy").agg(
+                food=("food_collected", "mean"), all_food_share=("all_food", "mean"),
+                median_steps_to_all_food=("steps_to_all_food", "median"), steps_per_food=("steps_per_food", "median"),
+            )  # fmt: skip
+            first, last = runs[runs.epoch == runs.epoch.min()], runs[runs.epoch == runs.epoch.max()]
+            lines.append(
+                f"**{protocol}** ({seeds} seeds). Training: food per epoch {first.food_collected.mean():.1f} in the first "
+                f"epoch, {last.food_collected.mean():.1f} in the last. Greedy evaluation:\n"
+            )
+            lines.append(summary.round(2).to_markdown() + "\n")
+        else:
+            predators = runs[runs.role == "predator"]
+            first, last = predators[predators.epoch == predators.epoch.min()], predators[predators.epoch == predators.epoch.max()]
+            ev_pred = ev[ev.agent.str.startswith("predator")]
+            captured = ev_pred.groupby("policy").prey_captured.mean()
+            lines.append(
+                f"**{protocol}** ({seeds} seeds). Training: the predator saw the prey {first.seen_steps.mean():.0f} steps "
+                f"in the first epoch and {last.seen_steps.mean():.0f} in the last. Greedy evaluation, prey captured per "
+                f"episode: " + ", ".join(f"{k} {v:.2f}" for k, v in captured.items()) + ".\n"
+            )
+            if runs.learning.any() and (runs.role == "prey").any() and runs[runs.role == "prey"].learning.any():
+                curves = runs.pivot_table(index="epoch", columns="role", values="cumulative_reward", aggfunc="mean").round(1)
+                lines.append("Co-training, cumulative reward per epoch of both sides (mean over seeds):\n")
+                lines.append(curves.to_markdown() + "\n")
+    return lines
+
+
+def _write_report(out: Path, tasks, metrics, evaluations, runs, figures, gifs) -> Path:
+    lines = ["# Reproduction report\n", "Made by `marl-robobo reproduce`. Figures are in `figures/`, per-epoch tables in "
+             "`metrics_<task>.csv`, greedy evaluations beside the baselines in `evaluation_<task>.csv`.\n"]  # fmt: skip
+    for task in tasks:
+        lines.append(f"\n## {task.replace('_', ' ').capitalize()}\n")
+        lines.append(f"**The paper:** {PAPER_CLAIMS[task]}\n")
+        lines.append("**This run:**\n")
+        lines.extend(_measured(task, metrics[task], evaluations))
+        lines.append("Figures: " + ", ".join(f"[{p.stem}](figures/{p.name})" for p in figures[task]) + "\n")
+        lines.append(f"Trained agent: [{gifs[task].name}]({gifs[task].name})\n")
+        for protocol in PROTOCOLS[task]:
+            seed, run_dir = runs[protocol][0]
+            for path in sorted(Path(run_dir).glob("q_table*.json")):
+                table = QTable.load(path)
+                lines.append(f"Greedy Q-table of `{protocol}`, seed {seed}, `{path.stem}`:\n")
+                lines.append(_qtable_markdown(table))
+    report = out / "report.md"
+    report.write_text("\n".join(lines))
+    return report

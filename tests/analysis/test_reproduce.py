@@ -1,0 +1,68 @@
+"""`marl-robobo reproduce` on a tiny budget, and the notebooks executed on its results."""
+
+import os
+from pathlib import Path
+
+import nbformat
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from nbclient import NotebookClient
+
+from marl_robobo.cli import main
+from marl_robobo.reproduce import PROTOCOLS
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.ipynb"))
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    result = CliRunner().invoke(
+        main, ["reproduce", "--out", str(out), "--seeds", "2", "--epochs", "2", "--steps", "30", "--episodes", "1",
+               "--workers", "2"],  # fmt: skip
+    )
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_every_figure_is_written(results):
+    figures = sorted((results / "figures").glob("*.png"))
+    names = {p.stem for p in figures}
+    for stem in ("fig2a", "fig2b", "fig2c", "fig3a", "fig3b", "fig3c", "fig3d", "fig3e"):
+        assert stem in names
+    for stem in ("fig1a", "fig1b", "fig1c", "fig1d"):
+        assert f"{stem}_obstacle_avoidance" in names
+    assert all(p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG" for p in figures)
+    assert any(n.startswith("baselines_") for n in names)
+
+
+def test_metric_tables_are_tidy(results):
+    for task, protocols in PROTOCOLS.items():
+        table = pd.read_csv(results / f"metrics_{task}.csv")
+        keys = ["protocol", "seed", "epoch"] + (["agent"] if task == "predator_prey" else [])
+        assert not table.duplicated(keys).any()
+        assert set(table.protocol) == set(protocols) and set(table.seed) == {0, 1}
+        assert (results / f"evaluation_{task}.csv").stat().st_size > 0
+        assert (results / f"agent_{task}.gif").stat().st_size > 1000
+
+
+def test_report_names_every_task_with_its_claims_and_tables(results):
+    report = (results / "report.md").read_text()
+    for heading in ("Obstacle avoidance", "Foraging", "Predator prey"):
+        assert f"## {heading}" in report
+    assert report.count("**The paper:**") == 3 and "| state |" in report
+    assert "object_front" in report and "target_close_centre" in report and "prey_close_centre" in report
+
+
+@pytest.mark.parametrize("notebook", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebooks_execute(results, notebook, monkeypatch):
+    monkeypatch.setenv("MARL_ROBOBO_RESULTS", str(results))
+    nb = nbformat.read(notebook, as_version=4)
+    assert all(not cell.get("outputs") for cell in nb.cells if cell.cell_type == "code"), "stored with outputs"
+    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(results)}}).execute()
+    assert any(o.get("output_type") == "display_data" for c in nb.cells for o in c.get("outputs", []))
+
+
+def test_four_notebooks_ship():
+    assert {p.stem for p in NOTEBOOKS} == {"obstacle_avoidance", "foraging", "predator_prey", "cotraining"}
