@@ -204,6 +204,7 @@ def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
         seeds = runs.seed.nunique()
         if task == "obstacle_avoidance":
             summary = ev.groupby(["scenario", "policy"])[["crashes", "coverage"]].mean().unstack("policy")
+            summary.columns = [f"{metric}: {policy}" for metric, policy in summary.columns]
             lines.append(f"**{protocol}** ({seeds} seeds). Greedy evaluation, mean crashes per episode and coverage:\n")
             lines.append(summary.round(3).to_markdown() + "\n")
         elif task == "foraging":

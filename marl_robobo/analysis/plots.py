@@ -11,6 +11,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pandas as pd
+from matplotlib.ticker import MaxNLocator
 
 
 def load_runs(folder: str | Path, protocol: str | None = None) -> pd.DataFrame:
@@ -81,6 +82,7 @@ def plot_figure(figure: Figure, runs: pd.DataFrame, compare: dict[str, pd.DataFr
             ax.set_xlabel("epoch")
     ax.set_title(figure.title)
     ax.set_ylabel(figure.ylabel)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
@@ -88,13 +90,16 @@ def plot_figure(figure: Figure, runs: pd.DataFrame, compare: dict[str, pd.DataFr
 
 
 def plot_baselines(evaluation: pd.DataFrame, metric: str, ylabel: str, title: str, ax=None):
-    """Greedy evaluation of learned tables beside the baselines: mean and spread per policy and scenario."""
+    """Greedy evaluation of learned tables beside the baselines: the mean per policy and
+    scenario, with bars from the lowest to the highest episode."""
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 3.8), layout="constrained")
     else:
         fig = ax.figure
-    summary = evaluation.groupby(["scenario", "policy"])[metric].agg(["mean", "std"]).unstack("policy")
-    summary["mean"].plot.bar(ax=ax, yerr=summary["std"].fillna(0.0), capsize=3, rot=0)
+    summary = evaluation.groupby(["scenario", "policy"])[metric].agg(["mean", "min", "max"]).unstack("policy")
+    mean = summary["mean"]
+    spread = [[(mean - summary["min"])[p].fillna(0).values, (summary["max"] - mean)[p].fillna(0).values] for p in mean.columns]
+    mean.plot.bar(ax=ax, yerr=spread, capsize=3, rot=0)
     ax.set_title(title)
     ax.set_ylabel(ylabel)
     ax.set_xlabel("")

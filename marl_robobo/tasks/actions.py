@@ -16,15 +16,14 @@ class Action:
 
 
 #: Tasks 1 and 2: forwards, forward arcs, backward arcs, backwards. "Back-left" reverses
-#: towards the robot's back-left (the heading turns clockwise while backing). Straight
-#: reversing is the slowest move, since the back has the fewest sensors.
+#: towards the robot's back-left (the heading turns clockwise while backing).
 MOVE_ACTIONS: tuple[Action, ...] = (
     Action("forwards", 60, 60),
     Action("up_left", 20, 60),
     Action("up_right", 60, 20),
     Action("back_left", -20, -60),
     Action("back_right", -60, -20),
-    Action("backwards", -30, -30),
+    Action("backwards", -60, -60),
 )
 
 #: Task 3: forwards, forward arcs, backwards, and two actions that turn in place (clockwise

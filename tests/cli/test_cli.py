@@ -66,3 +66,16 @@ def test_evaluate_a_baseline_on_a_map_never_trained_on():
     result = CliRunner().invoke(main, ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_rooms",
                                        "--episodes", "1", "--steps", "20"])  # fmt: skip
     assert result.exit_code == 0 and "oa_rooms" in result.output
+
+
+def test_the_readme_python_examples_run():
+    # Every ```python block of the README, as a user would paste it.
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, re.S)
+    assert len(blocks) >= 3
+    for block in blocks:
+        namespace: dict = {}
+        exec(compile(block, "README", "exec"), namespace)
