@@ -46,12 +46,15 @@ class RandomPolicy:
 class BraitenbergPolicy:
     """Steer away from the stronger side's IR and towards a seen blob; else drive on.
 
-    Blocked ahead, it reverses along an arc, away from the stronger side, for ``escape_steps``
-    steps. For foraging without a blob in view it arcs left, searching.
+    It reacts from ``reach`` times as far as the task's IR threshold (a reading that much
+    lower). Blocked ahead, it reverses along an arc that swings its front away from the
+    stronger side, for up to ``escape_steps`` steps while the front stays blocked. For
+    foraging without a blob in view it arcs left, searching.
     """
 
     name: str = "braitenberg"
     escape_steps: int = 5
+    reach: float = 0.5
 
     def check(self, env: RoboboTaskEnv) -> None:
         self.ir = env.task.ir
@@ -60,21 +63,22 @@ class BraitenbergPolicy:
         self._escape, self._escape_action = 0, "back_left"
 
     def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
-        readings, blob, t = info["ir"], info.get("blob"), self.ir.threshold
+        readings, blob, t = info["ir"], info.get("blob"), self.ir.threshold * self.reach
         left, right = self.ir.strongest(readings, "left"), self.ir.strongest(readings, "right")
-        front = self.ir.strongest(readings, "front")
-        if self._escape:
-            self._escape -= 1
-            name = self._escape_action
-        elif blob is not None:
+        blocked = self.ir.strongest(readings, "front") > t or (left > t and right > t)
+        if blob is not None:
             name = "up_left" if blob.x < 1 / 3 else "up_right" if blob.x > 2 / 3 else "forwards"
-        elif front > t or (left > t and right > t):
-            self._escape, self._escape_action = self.escape_steps - 1, "back_right" if left > right else "back_left"
+        elif blocked:
+            if not self._escape:  # back_left swings the front right, away from the left
+                self._escape, self._escape_action = self.escape_steps, "back_left" if left > right else "back_right"
+            self._escape -= 1
             name = self._escape_action
         elif left > t or right > t:
             name = "up_right" if left > right else "up_left"
         else:
             name = "up_left" if self.search else "forwards"
+        if not blocked:
+            self._escape = 0
         return self.actions.index(name)
 
 

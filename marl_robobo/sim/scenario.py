@@ -233,7 +233,6 @@ class Scenario:
     camera: CameraSpec = CameraSpec()
     drive: DriveSpec = DriveSpec()
     physics: PhysicsSpec = PhysicsSpec()
-    task: dict = field(default_factory=dict, compare=False)  # task-specific tables, read by the tasks
     source: str = field(default="<memory>", compare=False)
 
 

@@ -103,3 +103,13 @@ def test_render_gives_the_top_down_view_and_camera():
     env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape[0] >= 200 and frame.shape[1] > frame.shape[0]
+
+
+def test_braitenberg_baseline_avoids_walls_without_bad_decisions():
+    from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, evaluate
+
+    brait = evaluate(BraitenbergPolicy(), "obstacle_avoidance", "oa_walls", episodes=2, steps=300)
+    rand = evaluate(RandomPolicy(), "obstacle_avoidance", "oa_walls", episodes=2, steps=300)
+    assert brait.bad_decisions.sum() == 0
+    assert brait.crashes.sum() < rand.crashes.sum()
+    assert brait.coverage.mean() > rand.coverage.mean()
