@@ -15,7 +15,7 @@ from marl_robobo.sim.render import compose
 from marl_robobo.sim.robot import wheel_speed
 from marl_robobo.sim.scenario import Scenario
 from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN, hardware_curve
-from marl_robobo.tasks.actions import wheel_commands
+from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
 from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
 
@@ -150,7 +150,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     | 2 | up_right   | 60, 20      |
     | 3 | back_left  | -20, -60    |
     | 4 | back_right | -60, -20    |
-    | 5 | backwards  | -60, -60    |
+    | 5 | backwards  | -60, -60 (``reverse_speed``) |
 
     ## Observation Space
     ``discrete`` (default): ``Discrete(7)``, the paper's states, with the reward of each:
@@ -178,7 +178,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ## Rewards
     The state's reward above (named term ``state``). With ``progress_reward=w`` a second
     term ``progress`` pays, in free space only, ``w`` times the distance driven forwards in
-    the step over the most a step can drive.
+    the step over the most a step can drive. ``collision_reward`` (term ``collision``) is
+    added in every step the body touches a wall or an obstacle; ``coverage_reward`` (term
+    ``coverage``) per free cell first entered, driving forwards.
 
     ## Starting State
     The scenario's start pose, or a random free pose when it has none.
@@ -195,8 +197,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
 
     ## Arguments
     ``scenario`` (name or path, default ``"oa_walls"``), ``observation`` (``"discrete"`` or
-    ``"features"``), ``max_steps``, ``ir_threshold``, ``progress_reward``, ``render_mode``
-    (``"rgb_array"``).
+    ``"features"``), ``max_steps``, ``ir_threshold``, ``progress_reward``,
+    ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
+    ``reverse_speed`` (the wheel command of ``backwards``, 60), ``render_mode`` (``"rgb_array"``).
     """
 
     def __init__(
@@ -208,6 +211,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         progress_reward: float = 0.0,
         collision_reward: float = 0.0,
         coverage_reward: float = 0.0,
+        reverse_speed: int = 60,
         render_mode: str | None = None,
         **kwargs,
     ):
@@ -217,6 +221,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
             progress_reward=progress_reward,
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,
+            actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),
         )
         super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
 

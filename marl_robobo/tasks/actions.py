@@ -38,6 +38,13 @@ CHASE_ACTIONS: tuple[Action, ...] = (
 )
 
 
+def with_reverse_speed(actions: tuple[Action, ...], speed: int) -> tuple[Action, ...]:
+    """The table with the straight ``backwards`` action at wheel command ``-speed``."""
+    if not 0 < speed <= 100:
+        raise ValueError(f"reverse speed must be a wheel command in 1..100, got {speed}")
+    return tuple(Action(a.name, -speed, -speed, a.spin) if a.name == "backwards" else a for a in actions)
+
+
 def wheel_commands(action: Action, rng: np.random.Generator, turn_speed: int = 40) -> tuple[int, int]:
     """The wheel commands of one step of ``action``; a spin action draws its coin from ``rng``."""
     if action.spin and rng.random() < 0.5:

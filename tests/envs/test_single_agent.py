@@ -113,3 +113,11 @@ def test_braitenberg_baseline_avoids_walls_without_bad_decisions():
     assert brait.bad_decisions.sum() == 0
     assert brait.crashes.sum() < rand.crashes.sum()
     assert brait.coverage.mean() > rand.coverage.mean()
+
+
+def test_reverse_speed_sets_the_backwards_action_only():
+    env = ObstacleAvoidanceEnv(reverse_speed=30)
+    table = {a.name: (a.left, a.right) for a in env.task.actions}
+    assert table["backwards"] == (-30, -30) and table["back_left"] == (-20, -60) and table["forwards"] == (60, 60)
+    with pytest.raises(ValueError, match="reverse speed"):
+        ObstacleAvoidanceEnv(reverse_speed=0)
