@@ -113,18 +113,19 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         table = evaluate_runs(spec, runs, steps)
         path = out / f"{spec.name}__evaluation.csv"
         table.to_csv(path, index=False)
-        click.echo(_summary(table).to_string())
+        click.echo("greedy evaluation, mean over episodes and seeds:\n" + _summary(table).to_string())
         click.echo(f"wrote {path}")
 
 
 def _summary(table):
+    """Means over episodes (and seeds) per scenario and policy."""
     if "agent" in table:
         columns = ["prey_captured", "steps_to_first_capture", "seen_steps", "seen_close_steps", "longest_seen_run", "cumulative_reward"]
         return table.groupby(["scenario", "policy", "agent"])[columns].mean().round(3)
     columns = ["cumulative_reward", "crashes", "contact_steps", "ir_near_max", "bad_decisions", "coverage"]
     if table["food_collected"].sum():
         columns = ["cumulative_reward", "crashes", "food_collected", "steps_to_all_food", "steps_per_food"]
-    return table.groupby(["scenario", "policy"])[columns].median().round(3)
+    return table.groupby(["scenario", "policy"])[columns].mean().round(3)
 
 
 def _cotraining_curves(metrics):
@@ -164,7 +165,7 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
             table = run(_policy(policy, table_path), task, _load(scenario), episodes, steps, seed, _env_options(env_options))
     except (QTableMismatch, KeyError) as err:
         raise click.UsageError(str(err).strip("'\"")) from None
-    click.echo(_summary(table).to_string())
+    click.echo("mean over episodes:\n" + _summary(table).to_string())
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
         table.to_csv(out, index=False)

@@ -57,12 +57,6 @@ def run_chase_epoch(
     ]
 
 
-def chase_metrics_summary(rows) -> dict:
-    """Means of the predators' rows: what the paper's Fig. 3 plots."""
-    keys = ("seen_steps", "seen_close_steps", "longest_seen_run", "cumulative_reward", "captures")
-    return {k: float(np.mean([r[k] for r in rows if r["role"] == "predator"])) for k in keys}
-
-
 def evaluate_chase(
     tables: dict, scenario, episodes: int, steps: int, seed: int = 0, env_options: dict | None = None, policy: str = "learned"
 ):

@@ -26,6 +26,7 @@ from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv, Rob
 from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
 from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
 from marl_robobo.learning.schedules import make_schedule
+from marl_robobo.multi import run_chase_epoch
 from marl_robobo.sim.scenario import ScenarioError, _builtin_dir, parse_record, tomllib
 from marl_robobo.tasks.metrics import EpochMetrics
 
@@ -268,8 +269,6 @@ def train(
                   "scenario": stage.scenario, "epoch": epoch, "stage_epoch": stage_epoch, "epsilon": epsilon,
                   "steps_budget": stage.steps}  # fmt: skip
         if protocol.task == "predator_prey":
-            from marl_robobo.multi import run_chase_epoch
-
             sides = learning_sides(protocol, epoch)
             for row in run_chase_epoch(env, learners, epsilon, epoch_seed(seed, epoch), sides):
                 rows.append({**common, **row})

@@ -17,6 +17,7 @@ from marl_robobo.sim.scenario import Scenario
 from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN, hardware_curve
 from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
+from marl_robobo.tasks.perception import BlobStates, IRStates
 from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
 
 
@@ -287,8 +288,6 @@ class ForagingEnv(RoboboTaskEnv):
         render_mode: str | None = None,
         **kwargs,
     ):
-        from marl_robobo.tasks.perception import BlobStates
-
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
@@ -306,8 +305,6 @@ def _max_reading(scenario: Scenario) -> float:
 
 def _ir_states(scenario: Scenario, threshold: float | None):
     """IR state settings; the default threshold suits the scenario's IR response model."""
-    from marl_robobo.tasks.perception import IRStates
-
     if scenario.ir.response == "hardware":
         curve = hardware_curve()
         return IRStates(threshold=150.0 if threshold is None else threshold, near_max=0.9 * curve.peak)
