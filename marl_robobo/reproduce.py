@@ -124,7 +124,7 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
         if figure.by_stage:  # one curve per map already; the variant gets its own figure
             for protocol in protocols:
                 fig = plot_figure(figure, table[table.protocol == protocol])
-                fig.axes[0].set_title(f"{figure.title} ({protocol})")
+                fig.axes[0].set_title(f"{figure.title}\n{protocol}")
                 path = folder / f"{figure.name}_{protocol}.png"
                 fig.savefig(path, dpi=110)
                 plt.close(fig)

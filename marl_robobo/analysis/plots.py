@@ -74,8 +74,9 @@ def plot_figure(figure: Figure, runs: pd.DataFrame, compare: dict[str, pd.DataFr
         if table.empty:
             continue
         if figure.by_stage:
+            prefix = f"{label}: " if compare else ""
             for scenario, stage in table.groupby("scenario", sort=False):
-                learning_curve(ax, stage, figure.metric, x="stage_epoch", label=f"{label}: {scenario}")
+                learning_curve(ax, stage, figure.metric, x="stage_epoch", label=f"{prefix}{scenario}")
             ax.set_xlabel("epoch on the map")
         else:
             learning_curve(ax, table, figure.metric, label=label)
@@ -91,12 +92,13 @@ def plot_figure(figure: Figure, runs: pd.DataFrame, compare: dict[str, pd.DataFr
 
 def plot_baselines(evaluation: pd.DataFrame, metric: str, ylabel: str, title: str, ax=None):
     """Greedy evaluation of learned tables beside the baselines: the mean per policy and
-    scenario, with bars from the lowest to the highest episode."""
+    scenario, with bars from the lowest to the highest seed's mean."""
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 3.8), layout="constrained")
     else:
         fig = ax.figure
-    summary = evaluation.groupby(["scenario", "policy"])[metric].agg(["mean", "min", "max"]).unstack("policy")
+    per_seed = evaluation.groupby(["scenario", "policy", "seed"])[metric].mean()
+    summary = per_seed.groupby(["scenario", "policy"]).agg(["mean", "min", "max"]).unstack("policy")
     mean = summary["mean"]
     spread = [[(mean - summary["min"])[p].fillna(0).values, (summary["max"] - mean)[p].fillna(0).values] for p in mean.columns]
     mean.plot.bar(ax=ax, yerr=spread, capsize=3, rot=0)
