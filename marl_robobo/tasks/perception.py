@@ -70,26 +70,41 @@ class IRStates:
     back_both: tuple[str, ...] = ("BackC",)
     _groups: dict = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self) -> None:
-        groups = {k: _indices(getattr(self, k)) for k in ("front", "left", "right", "back_left", "back_right", "back_both")}
-        object.__setattr__(self, "_groups", groups)
+    GROUPS = ("front", "left", "right", "back_left", "back_right", "back_both")
 
-    def strongest(self, readings, group: str) -> float:
-        """The highest reading of a group's sensors (0 for an empty group)."""
-        values = readings.tolist() if isinstance(readings, np.ndarray) else readings
-        return max((values[i] for i in self._groups[group]), default=0.0)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_groups", {k: _indices(getattr(self, k)) for k in self.GROUPS})
+
+    def strongest_by_group(self, readings: np.ndarray) -> dict[str, float]:
+        """The highest reading of each group's sensors (0 for an empty group).
+
+        Plain Python on purpose: for eight numbers it is several times faster than NumPy.
+        """
+        values = readings.tolist()
+        out = {}
+        for name, indices in self._groups.items():
+            best = 0.0
+            for i in indices:
+                if values[i] > best:
+                    best = values[i]
+            out[name] = best
+        return out
+
+    def strongest(self, readings: np.ndarray, group: str) -> float:
+        """The highest reading of one group's sensors (0 for an empty group)."""
+        return self.strongest_by_group(readings)[group]
 
     def classify(self, readings: np.ndarray) -> Obstacle:
         """The obstacle state of eight IR readings (in IR_NAMES order)."""
         t = self.threshold
-        values = readings.tolist()  # plain floats: cheaper to compare than NumPy scalars
-        left, right = self.strongest(values, "left"), self.strongest(values, "right")
-        if self.strongest(values, "front") > t or (left > t and right > t):
+        g = self.strongest_by_group(readings)
+        left, right = g["left"], g["right"]
+        if g["front"] > t or (left > t and right > t):
             return Obstacle.FRONT
         if left > t or right > t:
             return Obstacle.LEFT if left >= right else Obstacle.RIGHT
-        back_left, back_right = self.strongest(values, "back_left") > t, self.strongest(values, "back_right") > t
-        if self.strongest(values, "back_both") > t or (back_left and back_right):
+        back_left, back_right = g["back_left"] > t, g["back_right"] > t
+        if g["back_both"] > t or (back_left and back_right):
             return Obstacle.BACK_BOTH
         if back_left:
             return Obstacle.BACK_LEFT
