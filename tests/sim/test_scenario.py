@@ -85,3 +85,16 @@ def test_angles_are_degrees_in_files_and_radians_in_records():
     sc = parse_scenario(GOOD.replace('name = "r"', 'name = "r"\nstart = { x = 1.0, y = 1.0, heading_deg = 90 }'))
     assert sc.robots[0].start.heading == pytest.approx(np.pi / 2)
     assert sc.camera.fov == pytest.approx(np.radians(60))
+
+
+def test_the_simulator_imports_no_rl_api():
+    import ast
+    from pathlib import Path
+
+    import marl_robobo.sim
+
+    for path in Path(marl_robobo.sim.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+        assert not any(n.split(".")[0] in ("gymnasium", "pettingzoo") for n in names), path.name
