@@ -43,9 +43,15 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
 
 @main.command()
 def scenarios() -> None:
-    """List the built-in scenarios."""
+    """List the built-in scenarios and training protocols."""
+    from marl_robobo.training import builtin_protocols, load_protocol
+
+    click.echo("scenarios:")
     for name in builtin_scenarios():
-        click.echo(f"{name:<16} {load_scenario(name).description}")
+        click.echo(f"  {name:<28} {load_scenario(name).description}")
+    click.echo("protocols (marl-robobo train PROTOCOL):")
+    for name in builtin_protocols():
+        click.echo(f"  {name:<28} {load_protocol(name).description}")
 
 
 @main.command()

@@ -106,14 +106,19 @@ class Protocol:
         return dataclasses.replace(self, stages=stages)
 
 
+def builtin_protocols() -> list[str]:
+    """Names of the protocols shipped with the library."""
+    return sorted(p.name[: -len(".toml")] for p in (_builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
+
+
 def load_protocol(name_or_path: str | Path) -> Protocol:
     """A built-in protocol by name (see ``scenarios/protocols/``) or a protocol file by path."""
     path = Path(name_or_path)
     if path.suffix != ".toml" and not path.exists():
         candidate = _builtin_dir() / "protocols" / f"{name_or_path}.toml"
         if not candidate.is_file():
-            known = sorted(p.name[:-5] for p in (_builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
-            raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {', '.join(known)}")
+            known = ", ".join(builtin_protocols())
+            raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {known}")
         text, source = candidate.read_text(), f"protocols/{name_or_path}.toml"
     else:
         text, source = path.read_text(), str(path)

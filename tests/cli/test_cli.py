@@ -12,6 +12,7 @@ from marl_robobo.cli import main
 def test_scenarios_lists_the_builtins():
     result = CliRunner().invoke(main, ["scenarios"])
     assert result.exit_code == 0 and "oa_maze" in result.output and "foraging" in result.output
+    assert "protocols" in result.output and "predator_prey_alternating" in result.output
 
 
 def test_rollout_writes_a_gif(tmp_path):

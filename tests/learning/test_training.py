@@ -8,7 +8,7 @@ import pytest
 
 from marl_robobo.learning import QTable
 from marl_robobo.sim import ScenarioError
-from marl_robobo.training import load_protocol, train
+from marl_robobo.training import builtin_protocols, load_protocol, train
 
 
 def test_paper_protocols_are_data():
@@ -77,3 +77,11 @@ def test_predator_prey_resume_keeps_every_agents_table(tmp_path):
     for agent in ("predator_0", "prey_0"):
         a, b = (QTable.load(tmp_path / d / f"q_table_{agent}.json").values for d in ("whole", "cut"))
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", builtin_protocols())
+def test_every_builtin_protocol_loads_and_trains(name, tmp_path):
+    protocol = load_protocol(name)
+    assert protocol.description and protocol.evaluation.scenarios
+    metrics = train(protocol.scaled(epochs=1, steps=10), seed=0, out_dir=tmp_path, progress=False)
+    assert len(metrics) >= len(protocol.stages)
