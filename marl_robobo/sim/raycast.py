@@ -13,8 +13,10 @@ import math
 import numpy as np
 from numba import njit
 
-# A ray that starts a few millimetres inside a shape (contact squeezes the robot against a
-# wall by up to the collision slop) still reads the surface, at distance zero.
+# A ray that starts inside a shape still reads the surface, at distance zero: contact is
+# resolved at the physics substeps, so a robot's body, and the sensors on its outline, can
+# dent a wall by up to one substep of travel (under 2.5 cm by the time-step rule). A hit this
+# far behind a sensor lies inside the robot's own body, where nothing else can be.
 _INSIDE_TOLERANCE = 0.03  # m
 _SHADE_PER_METRE = 0.15  # light falls off with distance in the camera image
 _AMBIENT = 0.55  # share of a surface's colour it keeps when seen edge-on
