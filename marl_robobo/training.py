@@ -7,7 +7,8 @@ interrupted run resumes from its last completed epoch and ends exactly as an uni
 would: every epoch's random streams are made from the run's seed and the epoch's number.
 
 A run directory holds ``config.json`` (protocol, seed, overrides), ``metrics.csv`` (one row per
-epoch), ``q_table.json`` (the latest table) and ``checkpoint.json``.
+epoch, and per agent in predator-prey), the latest tables (``q_table.json``, or one
+``q_table_<agent>.json`` per learning robot in predator-prey) and ``checkpoint.json``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
 from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
 from marl_robobo.learning.schedules import make_schedule
 from marl_robobo.multi import run_chase_epoch
-from marl_robobo.sim.scenario import ScenarioError, _builtin_dir, parse_record, tomllib
+from marl_robobo.sim.scenario import ScenarioError, builtin_dir, parse_record, read_toml
 from marl_robobo.tasks.metrics import EpochMetrics
 
 ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
@@ -108,25 +109,21 @@ class Protocol:
 
 def builtin_protocols() -> list[str]:
     """Names of the protocols shipped with the library."""
-    return sorted(p.name[: -len(".toml")] for p in (_builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
+    return sorted(p.name[: -len(".toml")] for p in (builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
 
 
 def load_protocol(name_or_path: str | Path) -> Protocol:
     """A built-in protocol by name (see ``scenarios/protocols/``) or a protocol file by path."""
     path = Path(name_or_path)
     if path.suffix != ".toml" and not path.exists():
-        candidate = _builtin_dir() / "protocols" / f"{name_or_path}.toml"
+        candidate = builtin_dir() / "protocols" / f"{name_or_path}.toml"
         if not candidate.is_file():
             known = ", ".join(builtin_protocols())
             raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {known}")
         text, source = candidate.read_text(), f"protocols/{name_or_path}.toml"
     else:
         text, source = path.read_text(), str(path)
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(source, "<file>", "valid TOML", str(err)) from None
-    protocol = dataclasses.replace(parse_record(Protocol, table, source), source=source)
+    protocol = dataclasses.replace(parse_record(Protocol, read_toml(text, source), source), source=source)
     if not protocol.stages:
         raise ScenarioError(source, "stages", "at least one stage")
     return protocol

@@ -358,13 +358,17 @@ def _check_geometry(sc: Scenario) -> None:
         raise ScenarioError(src, "ir.fan_rays", "at least one ray", sc.ir.fan_rays)
 
 
-def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
-    """Parse and validate the TOML text of a scenario."""
+def read_toml(text: str, source: str) -> dict:
+    """The table of a TOML text; a syntax error is a :class:`ScenarioError` naming the file."""
     try:
-        table = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(source, "<file>", "valid TOML", str(err)) from None
-    scenario = dataclasses.replace(parse_record(Scenario, table, source, ""), source=source)
+
+
+def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
+    """Parse and validate the TOML text of a scenario."""
+    scenario = dataclasses.replace(parse_record(Scenario, read_toml(text, source), source, ""), source=source)
     _check_geometry(scenario)
     if scenario.food.count:
         from marl_robobo.sim.placement import check_food_fits
@@ -375,10 +379,11 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with the library."""
-    return sorted(p.name[: -len(".toml")] for p in _builtin_dir().iterdir() if p.name.endswith(".toml"))
+    return sorted(p.name[: -len(".toml")] for p in builtin_dir().iterdir() if p.name.endswith(".toml"))
 
 
-def _builtin_dir():
+def builtin_dir():
+    """The folder of the built-in scenarios (``scenarios/``; protocols in its ``protocols/``)."""
     try:
         return resources.files("marl_robobo.scenarios")
     except ModuleNotFoundError:  # a source checkout that was not installed
@@ -392,7 +397,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not path.is_file():
             raise FileNotFoundError(f"no scenario file at {path}")
         return parse_scenario(path.read_text(), str(path))
-    candidate = _builtin_dir() / f"{name_or_path}.toml"
+    candidate = builtin_dir() / f"{name_or_path}.toml"
     if not candidate.is_file():
         raise KeyError(
             f"no built-in scenario named {str(name_or_path)!r}; choose one of {', '.join(builtin_scenarios())} "
