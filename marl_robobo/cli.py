@@ -217,12 +217,16 @@ def _chase_tables(path: Path | None) -> dict:
     """Predator-prey tables by agent: every q_table_<agent>.json of a run directory, or one file."""
     from marl_robobo.learning import QTable
 
+    from marl_robobo.training import load_tables
+
     if path is None:
         raise click.UsageError("--policy learned needs --table: a run directory of `train predator_prey`, or a table")
-    files = sorted(path.glob("q_table_*.json")) if path.is_dir() else [path]
-    if not files:
+    if not path.is_dir():  # one table: a predator's
+        return {"predator_0": QTable.load(path)}
+    tables = load_tables(path)
+    if not tables:
         raise click.UsageError(f"no q_table_<agent>.json in {path}")
-    return {f.stem[len("q_table_"):] if f.stem.startswith("q_table_") else "predator_0": QTable.load(f) for f in files}
+    return tables
 
 
 def _render_chase(table_path, policy, scenario, steps, seed, size, options):

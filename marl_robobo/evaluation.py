@@ -15,7 +15,7 @@ import pandas as pd
 from marl_robobo.envs.single_agent import RoboboTaskEnv
 from marl_robobo.learning import QTable, greedy_action
 from marl_robobo.tasks.metrics import EpochMetrics
-from marl_robobo.training import ENVS, epoch_seed
+from marl_robobo.training import ENVS, SINGLE, epoch_seed, load_tables
 
 
 class TablePolicy:
@@ -119,11 +119,11 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
             if protocol.task == "predator_prey":
                 from marl_robobo.multi import evaluate_chase
 
-                tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(run_dir.glob("q_table_*.json"))}
+                tables = load_tables(run_dir)
                 for policy in ("learned", "random"):
                     frames.append(evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy))
                 continue
-            policies = [TablePolicy(QTable.load(run_dir / "q_table.json")), RandomPolicy(), BraitenbergPolicy()]
+            policies = [TablePolicy(load_tables(run_dir)[SINGLE]), RandomPolicy(), BraitenbergPolicy()]
             for policy in policies:
                 frames.append(evaluate(policy, protocol.task, scenario, ev.episodes, steps, 1000 + seed, protocol.env))
     table = pd.concat(frames, ignore_index=True)

@@ -193,6 +193,15 @@ def table_file(run: RunDirectory, agent: str) -> Path:
 SINGLE = "agent"  # the one learner of a single-robot task
 
 
+def load_tables(run_dir: str | Path) -> dict[str, QTable]:
+    """Every table of a run directory, by agent (``agent`` for a single-robot task)."""
+    run = RunDirectory(run_dir)
+    tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(run.path.glob("q_table_*.json"))}
+    if run.table.exists():
+        tables[SINGLE] = QTable.load(run.table)
+    return tables
+
+
 def make_learners(protocol: Protocol, env, tables: dict[str, QTable]) -> dict[str, QLearningAgent]:
     """One agent per learning robot, each owning its own table (given, or new and zero)."""
     if protocol.task != "predator_prey":
@@ -245,7 +254,7 @@ def train(
         checkpoint = json.loads(run.checkpoint.read_text())
         done = checkpoint["completed_epochs"]
         rows = pd.read_csv(run.metrics).to_dict("records") if done else []
-        tables = {name: QTable.load(table_file(run, name)) for name in checkpoint["agents"]}
+        tables = load_tables(run.path)
     else:
         run.path.mkdir(parents=True, exist_ok=True)
         write_json_atomic(run.config, config)

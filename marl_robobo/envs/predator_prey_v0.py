@@ -22,9 +22,8 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from marl_robobo.controllers import scripted
-from marl_robobo.envs.single_agent import _ir_states, _max_reading
+from marl_robobo.envs.common import check_modes, feature_space_high, features, ir_states
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.scenario import Scenario
 from marl_robobo.tasks.actions import wheel_commands
@@ -104,15 +103,12 @@ class PredatorPreyEnv(ParallelEnv):
         render_size: int = 360,
     ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        if observation not in ("discrete", "features"):
-            raise ValueError(f"observation must be 'discrete' or 'features', got {observation!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        check_modes(observation, render_mode, self.metadata["render_modes"])
         roles = [r.role for r in self.scenario.robots]
         if roles.count("predator") < 1 or roles.count("prey") < 1:
             raise ValueError(f"{self.scenario.source}: predator-prey needs robots of role 'predator' and 'prey', got {roles}")
         self.task = Chase(
-            ir=_ir_states(self.scenario, ir_threshold), blobs=BlobStates(close_area=close_area),
+            ir=ir_states(self.scenario, ir_threshold), blobs=BlobStates(close_area=close_area),
             prey_rewards=prey_rewards, capture_reward=capture_reward,
         )  # fmt: skip
         self.observation_mode, self.max_steps = observation, max_steps
@@ -132,7 +128,7 @@ class PredatorPreyEnv(ParallelEnv):
         self.possible_agents = list(self.robot_of)
         self._detectors = {"predator": BlobDetector((self.task.prey_colour,)), "prey": BlobDetector((self.task.predator_colour,))}
         n = len(self.task.actions)
-        high = np.concatenate((np.full(len(IR_NAMES), _max_reading(self.scenario)), np.ones(4))).astype(np.float32)
+        high = feature_space_high(self.scenario, with_blob=True)
         self._observation_spaces = {
             a: spaces.Discrete(12) if observation == "discrete" else spaces.Box(np.zeros_like(high), high, dtype=np.float32)
             for a in self.possible_agents
@@ -161,9 +157,8 @@ class PredatorPreyEnv(ParallelEnv):
     def _observation(self, agent: str, readings, blob, state: int):
         if self.observation_mode == "discrete":
             return np.int64(state)  # a NumPy scalar, as PettingZoo's checks expect
-        extra = [1.0, blob.x, blob.cy / blob.frame_height, blob.area_fraction] if blob else [0.0] * 4
         space = self._observation_spaces[agent]
-        return np.clip(np.array([*readings, *extra], dtype=np.float32), space.low, space.high)
+        return features(readings, blob, True, space.low, space.high)
 
     def agent_table_labels(self, agent: str) -> tuple[str, tuple[str, ...]]:
         """The task name and state labels of an agent's Q-table."""

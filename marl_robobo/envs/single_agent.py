@@ -9,15 +9,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from marl_robobo.envs.common import check_modes, feature_space_high, features, ir_states
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.robot import wheel_speed
 from marl_robobo.sim.scenario import Scenario
-from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN, hardware_curve
 from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
-from marl_robobo.tasks.perception import BlobStates, IRStates
+from marl_robobo.tasks.perception import BlobStates
 from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
 
 
@@ -37,10 +36,7 @@ class RoboboTaskEnv(gym.Env):
     ):
         self.task = task
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        if observation not in ("discrete", "features"):
-            raise ValueError(f"observation must be 'discrete' or 'features', got {observation!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        check_modes(observation, render_mode, self.metadata["render_modes"])
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
         self.observation_mode, self.max_steps = observation, max_steps
@@ -51,8 +47,7 @@ class RoboboTaskEnv(gym.Env):
         if observation == "discrete":
             self.observation_space = spaces.Discrete(len(task.states))
         else:
-            n_blob = 4 if task.needs_camera else 0
-            high = np.concatenate((np.full(len(IR_NAMES), _max_reading(self.scenario)), np.ones(n_blob))).astype(np.float32)
+            high = feature_space_high(self.scenario, task.needs_camera)
             self.observation_space = spaces.Box(np.zeros_like(high), high, dtype=np.float32)
         self.coverage = Coverage(self.scenario)
         physics = self.scenario.physics
@@ -70,10 +65,8 @@ class RoboboTaskEnv(gym.Env):
     def _observation(self, readings: np.ndarray, blob, state: int):
         if self.observation_mode == "discrete":
             return state
-        features = list(readings)
-        if self.detector is not None:
-            features += [1.0, blob.x, blob.cy / blob.frame_height, blob.area_fraction] if blob else [0.0, 0.0, 0.0, 0.0]
-        return np.clip(np.array(features, dtype=np.float32), self.observation_space.low, self.observation_space.high)
+        space = self.observation_space
+        return features(readings, blob, self.detector is not None, space.low, space.high)
 
     def _info(self, readings, blob, state: int, **extra) -> dict:
         info = {"state": state, "state_name": self.task.states[state], "ir": readings.copy(), "blob": blob}
@@ -218,7 +211,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         task = ObstacleAvoidance(
-            ir=_ir_states(sc, ir_threshold),
+            ir=ir_states(sc, ir_threshold),
             progress_reward=progress_reward,
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,
@@ -291,21 +284,5 @@ class ForagingEnv(RoboboTaskEnv):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
-        task = Foraging(ir=_ir_states(sc, ir_threshold), blobs=BlobStates(close_area=close_area), food_reward=food_reward)
+        task = Foraging(ir=ir_states(sc, ir_threshold), blobs=BlobStates(close_area=close_area), food_reward=food_reward)
         super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
-
-
-def _max_reading(scenario: Scenario) -> float:
-    """The largest reading an IR sensor can give under the scenario's response model."""
-    ir = scenario.ir
-    if ir.response == "hardware":
-        return hardware_curve().peak
-    return ir.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
-
-
-def _ir_states(scenario: Scenario, threshold: float | None):
-    """IR state settings; the default threshold suits the scenario's IR response model."""
-    if scenario.ir.response == "hardware":
-        curve = hardware_curve()
-        return IRStates(threshold=150.0 if threshold is None else threshold, near_max=0.9 * curve.peak)
-    return IRStates() if threshold is None else IRStates(threshold=threshold)
