@@ -155,7 +155,11 @@ def _cotraining_curves(metrics):
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
 def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_options, out):
-    """Run the greedy policy of a saved table, or a baseline, for some episodes of TASK."""
+    """Run the greedy policy of a saved table, or a baseline, for some episodes of TASK.
+
+    A learned table runs with the environment options it was trained with; --env-option
+    overrides them (and sets them for a baseline).
+    """
     from marl_robobo.evaluation import evaluate as run
     from marl_robobo.learning import QTableMismatch
 
@@ -166,9 +170,12 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
             if policy == "braitenberg":
                 raise click.UsageError("predator-prey has the baselines 'learned' and 'random'")
             tables = _chase_tables(table_path) if policy == "learned" else {}
-            table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, _env_options(env_options), policy)
+            options = _trained_env(tables.values(), env_options)
+            table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, options, policy)
         else:
-            table = run(_policy(policy, table_path), task, _load(scenario), episodes, steps, seed, _env_options(env_options))
+            chosen = _policy(policy, table_path)
+            options = _trained_env([chosen.table] if policy == "learned" else [], env_options)
+            table = run(chosen, task, _load(scenario), episodes, steps, seed, options)
     except (QTableMismatch, KeyError) as err:
         raise click.UsageError(str(err).strip("'\"")) from None
     click.echo("mean over episodes:\n" + _summary(table).to_string())
@@ -189,34 +196,29 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
 @click.option("--size", default=360, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/agent.gif"), show_default=True)
 def render(task, table_path, policy, scenario, steps, seed, env_options, size, out):
-    """Save a GIF (or MP4) of a policy driving TASK: top-down view and camera frame."""
-    import numpy as np
+    """Save a GIF (or MP4) of a policy driving TASK: top-down view and camera frame.
 
-    from marl_robobo.training import ENVS
-
+    A learned table runs with the environment options it was trained with (its protocol's
+    [env] table, saved in the table); --env-option overrides them.
+    """
     if task == "predator_prey":
-        frames = _render_chase(table_path, policy, _load(scenario), steps, seed, size, _env_options(env_options))
-        click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
-        return
-    chosen = _policy(policy, table_path)
-    env = ENVS[task](scenario=_load(scenario), max_steps=steps, render_mode="rgb_array", render_size=size,
-                     **_env_options(env_options))  # fmt: skip
-    chosen.check(env)
-    rng = np.random.default_rng(seed)
-    state, info = env.reset(seed=seed)
-    frames = [env.render()]
-    for _ in tqdm(range(steps), desc=f"render {task}", unit="step", leave=False):
-        state, _, terminated, truncated, info = env.step(chosen.act(state, info, rng))
-        frames.append(env.render())
-        if terminated or truncated:
-            break
-    click.echo(f"wrote {save_video(frames, out, env.metadata['render_fps'])} ({len(frames)} frames)")
+        from marl_robobo.multi import render_chase
+
+        tables = _chase_tables(table_path) if policy == "learned" else {}
+        options = _trained_env(tables.values(), env_options)
+        frames = render_chase(tables, _load(scenario), steps, seed, size, options, progress=True)
+    else:
+        from marl_robobo.evaluation import render_episode
+
+        chosen = _policy(policy, table_path)
+        options = _trained_env([chosen.table] if policy == "learned" else [], env_options)
+        frames = render_episode(chosen, task, _load(scenario), steps, seed, size, options, progress=True)
+    click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
 
 
 def _chase_tables(path: Path | None) -> dict:
     """Predator-prey tables by agent: every q_table_<agent>.json of a run directory, or one file."""
     from marl_robobo.learning import QTable
-
     from marl_robobo.training import load_tables
 
     if path is None:
@@ -229,29 +231,6 @@ def _chase_tables(path: Path | None) -> dict:
     return tables
 
 
-def _render_chase(table_path, policy, scenario, steps, seed, size, options):
-    import numpy as np
-
-    from marl_robobo.envs.predator_prey_v0 import parallel_env
-    from marl_robobo.learning import greedy_action
-
-    tables = _chase_tables(table_path) if policy == "learned" else {}
-    env = parallel_env(scenario=scenario, max_steps=steps, render_mode="rgb_array", render_size=size, **options)
-    rng = np.random.default_rng(seed)
-    observations, _ = env.reset(seed=seed)
-    frames = [env.render()]
-    for _ in tqdm(range(steps), desc="render predator_prey", unit="step", leave=False):
-        if not env.agents:
-            break
-        actions = {
-            a: greedy_action(tables[a].values[int(observations[a])], rng) if a in tables else int(rng.integers(6))
-            for a in env.agents
-        }
-        observations, *_ = env.step(actions)
-        frames.append(env.render())
-    return frames
-
-
 def _policy(name: str, table_path: Path | None):
     from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, TablePolicy
     from marl_robobo.learning import QTable
@@ -261,6 +240,14 @@ def _policy(name: str, table_path: Path | None):
             raise click.UsageError("--policy learned needs --table PATH (a q_table.json written by `train`)")
         return TablePolicy(QTable.load(table_path))
     return RandomPolicy() if name == "random" else BraitenbergPolicy()
+
+
+def _trained_env(tables, pairs) -> dict:
+    """The env options the tables were trained with, then the --env-option pairs on top."""
+    options = {}
+    for table in tables:
+        options.update(table.metadata.get("env", {}))
+    return {**options, **_env_options(pairs)}
 
 
 def _env_options(pairs) -> dict:

@@ -129,3 +129,23 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
     table = pd.concat(frames, ignore_index=True)
     table.insert(1, "protocol", protocol.name)
     return table
+
+
+def render_episode(
+    policy, task: str, scenario, steps: int, seed: int = 0, size: int = 360, env_options: dict | None = None,
+    progress: bool = False,
+) -> list[np.ndarray]:  # fmt: skip
+    """RGB frames (top-down view and camera) of one episode of a single-robot policy."""
+    from tqdm import tqdm
+
+    env = ENVS[task](scenario=scenario, max_steps=steps, render_mode="rgb_array", render_size=size, **(env_options or {}))
+    policy.check(env)
+    rng = np.random.default_rng(seed)
+    state, info = env.reset(seed=seed)
+    frames = [env.render()]
+    for _ in tqdm(range(steps), desc=f"render {task}", unit="step", leave=False, disable=not progress):
+        state, _, terminated, truncated, info = env.step(policy.act(state, info, rng))
+        frames.append(env.render())
+        if terminated or truncated:
+            break
+    return frames

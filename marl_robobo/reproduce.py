@@ -161,28 +161,23 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
 
 
 def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
-    from click.testing import CliRunner
+    """A GIF of each task's trained agent, in the environment its protocol trained it in."""
+    from marl_robobo.evaluation import TablePolicy, render_episode
+    from marl_robobo.multi import render_chase
+    from marl_robobo.sim.render import save_video
+    from marl_robobo.training import SINGLE, load_tables
 
-    from marl_robobo.cli import main
-
+    shown = {"obstacle_avoidance": "oa_maze", "foraging": "foraging", "predator_prey": "predator_prey"}
     gifs = {}
-    renders = {
-        "obstacle_avoidance": ("obstacle_avoidance_explore", "q_table.json", "oa_maze"),
-        "foraging": ("foraging_eat", "q_table.json", "foraging"),
-        "predator_prey": ("predator_prey_capture", "", "predator_prey"),
-    }
     for task in tasks:
-        protocol, table, scenario = renders[task]
-        seed, run_dir = runs[protocol][0]
-        path = out / f"agent_{task}.gif"
-        table_path = str(Path(run_dir) / table) if table else run_dir
-        result = CliRunner().invoke(
-            main, ["render", task, "--table", table_path, "--scenario", scenario, "--steps", str(steps),
-                   "--size", "240", "--out", str(path)],  # fmt: skip
-        )
-        if result.exit_code != 0:
-            raise RuntimeError(f"rendering {task} failed: {result.output}")
-        gifs[task] = path
+        protocol = load_protocol(PROTOCOLS[task][1])  # the variant, which learns the task best
+        seed, run_dir = runs[protocol.name][0]
+        tables = load_tables(run_dir)
+        if task == "predator_prey":
+            frames = render_chase(tables, shown[task], steps, seed, 240, protocol.env)
+        else:
+            frames = render_episode(TablePolicy(tables[SINGLE]), task, shown[task], steps, seed, 240, protocol.env)
+        gifs[task] = save_video(frames, out / f"agent_{task}.gif", 5)
     return gifs
 
 

@@ -286,7 +286,8 @@ def train(
         else:
             rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
         for name, learner in learners.items():
-            learner.table.metadata.update(protocol=protocol.name, seed=seed, epochs=epoch + 1)
+            # The env options travel with the table: evaluating it elsewhere needs the same world.
+            learner.table.metadata.update(protocol=protocol.name, seed=seed, epochs=epoch + 1, env=dict(protocol.env))
             learner.table.save(table_file(run, name))
         write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
         write_json_atomic(run.checkpoint, {"completed_epochs": epoch + 1, "agents": list(learners)})

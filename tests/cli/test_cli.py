@@ -80,3 +80,27 @@ def test_the_readme_python_examples_run():
     for block in blocks:
         namespace: dict = {}
         exec(compile(block, "README", "exec"), namespace)
+
+
+def test_a_table_is_evaluated_in_the_world_it_was_trained_in(tmp_path):
+    import pandas as pd
+
+    from marl_robobo.evaluation import TablePolicy, evaluate
+    from marl_robobo.learning import QTable
+
+    runner = CliRunner()
+    runner.invoke(main, ["train", "obstacle_avoidance_explore", "--epochs", "1", "--steps", "40", "--out", str(tmp_path),
+                         "--no-evaluate"])  # fmt: skip
+    path = tmp_path / "obstacle_avoidance_explore__seed0" / "q_table.json"
+    table = QTable.load(path)
+    trained_env = table.metadata["env"]
+    assert trained_env["reverse_speed"] == 30 and trained_env["ir_threshold"] == 8.0
+    out = tmp_path / "eval.csv"
+    result = runner.invoke(main, ["evaluate", "obstacle_avoidance", "--table", str(path), "--scenario", "oa_walls",
+                                  "--episodes", "2", "--steps", "200", "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    by_cli = pd.read_csv(out)
+    same_world = evaluate(TablePolicy(table), "obstacle_avoidance", "oa_walls", 2, 200, env_options=trained_env)
+    default_world = evaluate(TablePolicy(table), "obstacle_avoidance", "oa_walls", 2, 200)
+    assert by_cli.cumulative_reward.tolist() == same_world.cumulative_reward.tolist()
+    assert by_cli.cumulative_reward.tolist() != default_world.cumulative_reward.tolist()
