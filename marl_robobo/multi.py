@@ -10,15 +10,15 @@ from marl_robobo.learning import SarsaAgent
 
 
 def run_chase_epoch(
-    env, learners: dict, epsilon: float, seed: int, learning_sides: set[str], frozen_epsilon: float = 0.0
+    env, learners: dict, epsilon: float, seed: int, learning_sides: set[str], random_sides: frozenset[str] = frozenset()
 ) -> list[dict]:
-    """Run one episode of the parallel env; the agents of ``learning_sides`` learn, the others
-    act on frozen tables with ``frozen_epsilon`` (0: greedy; 1: uniformly random, the random
-    baseline). Returns one metrics row per agent."""
+    """Run one episode of the parallel env; the agents of ``learning_sides`` learn with
+    ``epsilon``, the others act greedily on frozen tables, or uniformly at random if their
+    role is in ``random_sides`` (a random baseline). Returns one metrics row per agent."""
     observations, infos = env.reset(seed=seed)
     role = {a: a.split("_")[0] for a in env.possible_agents}
     learns = {a: role[a] in learning_sides for a in env.possible_agents}
-    eps = {a: epsilon if learns[a] else frozen_epsilon for a in env.possible_agents}
+    eps = {a: epsilon if learns[a] else 1.0 if role[a] in random_sides else 0.0 for a in env.possible_agents}
     stats = {a: {"cumulative_reward": 0.0, "seen_steps": 0, "seen_close_steps": 0, "longest_seen_run": 0,
                  "captures": 0, "steps_to_first_capture": math.nan, "steps": 0} for a in env.possible_agents}  # fmt: skip
     runs = {a: 0 for a in env.possible_agents}
@@ -61,7 +61,8 @@ def evaluate_chase(
     tables: dict, scenario, episodes: int, steps: int, seed: int = 0, env_options: dict | None = None, policy: str = "learned"
 ):
     """Greedy evaluation of predator-prey tables (``policy="learned"``), or of uniformly
-    random agents (``policy="random"``, tables may be empty); one row per episode and agent."""
+    random predators (``policy="random"``) against the same prey (a learning prey acts on its
+    table if one is given, else at random); one row per episode and agent."""
     import pandas as pd
 
     from marl_robobo.envs.predator_prey_v0 import parallel_env
@@ -73,17 +74,20 @@ def evaluate_chase(
     for k, agent in enumerate(env.possible_agents):
         task, states = env.agent_table_labels(agent)
         labels = [a.name for a in env.task.actions]
-        table = tables.get(agent) if policy == "learned" else QTable(task, states, labels)
-        if table is None:
+        table = tables.get(agent)
+        if table is None and policy == "learned":
             raise KeyError(f"no table for agent {agent!r}; tables are given for {sorted(tables)}")
+        if table is None or (policy == "random" and agent.startswith("predator")):
+            table = QTable(task, states, labels)
         table.check_fits(task, states, labels)
         learners[agent] = QLearningAgent(table)
     rows = []
     for episode in range(episodes):
         for k, learner in enumerate(learners.values()):
             learner.rng = np.random.default_rng(epoch_seed(seed, episode, 10 + k))
-        frozen = 0.0 if policy == "learned" else 1.0
-        for row in run_chase_epoch(env, learners, 0.0, epoch_seed(seed, episode, 3), set(), frozen):
+        random_sides = {"predator"} if policy == "random" else set()
+        random_sides |= {"prey"} if any(a.startswith("prey") and a not in tables for a in env.possible_agents) else set()
+        for row in run_chase_epoch(env, learners, 0.0, epoch_seed(seed, episode, 3), set(), frozenset(random_sides)):
             rows.append({"task": "predator_prey", "scenario": env.scenario.name, "policy": policy, "seed": seed,
                          "episode": episode, **row})  # fmt: skip
     return pd.DataFrame(rows)
