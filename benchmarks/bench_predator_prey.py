@@ -50,8 +50,8 @@ def crowd(n: int):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--repeats", type=int, default=8)
     args = parser.parse_args()
 
     ours = predator_prey_v0.parallel_env(scenario="predator_prey_learning", max_steps=10**9)

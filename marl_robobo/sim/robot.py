@@ -23,6 +23,7 @@ from marl_robobo.sim.scenario import DriveSpec
 
 COMMAND_LIMIT = 100
 _ARC_LIMIT = 1e4  # m: arcs of a larger radius are driven as straight lines
+_MOTION_CACHE = 256  # command pairs remembered per robot
 
 # aim() runs for every robot at every control step. pymunk's bodies route attribute writes
 # through a typing mixin's __setattr__, which doubles their cost; the properties' own
@@ -67,6 +68,7 @@ class Robot:
         self.gear.max_bias = 0.0
         self.gear.max_force = drive.max_torque
         self.commands = (0, 0)
+        self._motions: dict = {}  # (left, right) -> what _motion() gives for it
         self._straight = True  # whether the control body drives a straight line
         self.forward_speed = 0.0  # m/s the wheels ask for along the heading
         self.turn_rate = 0.0  # rad/s the wheels ask for
@@ -79,16 +81,24 @@ class Robot:
 
     def set_wheels(self, left: float, right: float) -> None:
         """Hold wheel commands (-100..100 each) until they are set again."""
+        key = (left, right)
+        motion = self._motions.get(key)
+        if motion is None:  # a command pair not seen before; discrete actions repeat a few
+            if len(self._motions) >= _MOTION_CACHE:
+                self._motions.clear()
+            motion = self._motions[key] = self._motion(left, right)
+        self.commands, self.forward_speed, self.turn_rate = motion
+
+    def _motion(self, left: float, right: float) -> tuple[tuple[float, float], float, float]:
+        """Clipped commands, forward speed (m/s) and turn rate (rad/s) of a command pair."""
         left, right = float(left), float(right)
         if not (math.isfinite(left) and math.isfinite(right)):
             raise ValueError(f"wheel commands must be finite numbers, got {left!r}, {right!r}")
         left = min(max(left, -COMMAND_LIMIT), COMMAND_LIMIT)
         right = min(max(right, -COMMAND_LIMIT), COMMAND_LIMIT)
-        self.commands = (left, right)
         vl = wheel_speed(left, self.drive) * self.drive.left_gain
         vr = wheel_speed(right, self.drive) * self.drive.right_gain
-        self.forward_speed = (vl + vr) / 2.0
-        self.turn_rate = (vr - vl) / geometry.WHEEL_SEPARATION
+        return (left, right), (vl + vr) / 2.0, (vr - vl) / geometry.WHEEL_SEPARATION
 
     def aim(self) -> None:
         """Set the control body moving along the arc the held commands drive from the current pose."""

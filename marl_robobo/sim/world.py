@@ -161,7 +161,10 @@ class World:
         if arbiter.is_removal:  # the space is being torn down
             return
         robot_shape, other = arbiter.shapes
-        self._touching[self._shape_robot[robot_shape]][_KIND_NAMES[other.collision_type]] -= 1
+        touching, kind = self._touching[self._shape_robot[robot_shape]], _KIND_NAMES[other.collision_type]
+        touching[kind] -= 1
+        if not touching[kind]:
+            del touching[kind]
 
     def _robot_pair(self, arbiter: pymunk.Arbiter) -> tuple[int, int]:
         a, b = (self._shape_robot[s] for s in arbiter.shapes)
@@ -177,7 +180,10 @@ class World:
     def _on_robots_release(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         if arbiter.is_removal:
             return
-        self._touching_pairs[self._robot_pair(arbiter)] -= 1
+        pair = self._robot_pair(arbiter)
+        self._touching_pairs[pair] -= 1
+        if not self._touching_pairs[pair]:
+            del self._touching_pairs[pair]
 
     def _on_food(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         robot_shape, food_shape = arbiter.shapes
@@ -202,10 +208,8 @@ class World:
         """Advance by one control step (or ``duration`` seconds) with the wheel commands held."""
         physics = self.scenario.physics
         substeps = physics.substeps if duration is None else max(1, round(duration / physics.dt))
-        self.events = StepEvents(
-            [{kind for kind, n in touching.items() if n > 0} for touching in self._touching],
-            {pair for pair, n in self._touching_pairs.items() if n > 0},
-        )
+        # Released touches are deleted, so what is left is what still touches.
+        self.events = StepEvents([set(touching) for touching in self._touching], set(self._touching_pairs))
         for robot in self.robots:
             robot.aim()
         space, dt = self.space, physics.dt

@@ -84,3 +84,13 @@ def test_bad_commands_are_rejected(make_scenario):
         world.set_wheels(0, float("nan"), 0)
     with pytest.raises(KeyError, match="no robot named"):
         world.set_wheels("nobody", 0, 0)
+
+
+def test_many_distinct_commands_keep_the_robot_consistent(make_scenario):
+    world = lone_robot(make_scenario, x=1.0)
+    robot = world.robots[0]
+    for k in range(600):  # more distinct pairs than the robot remembers
+        robot.set_wheels(k % 201 - 100, 50)
+    assert len(robot._motions) <= 256
+    robot.set_wheels(40, 40)
+    assert robot.wheel_speeds == pytest.approx((0.156, 0.156))
