@@ -24,10 +24,14 @@ _AMBIENT = 0.55  # share of a surface's colour it keeps when seen edge-on
 
 @njit(cache=True)
 def _ray_segment(ox, oy, dx, dy, x1, y1, x2, y2):
+    """Distance along a unit ray to an edge of a counter-clockwise outline, and the cosine of
+    the angle between the ray and the edge's normal; (inf, 0) when the ray does not enter
+    the shape through this edge. An edge the ray would leave the shape by is never the
+    nearest hit of a closed convex outline, so it is skipped before any division."""
     ex = x2 - x1
     ey = y2 - y1
-    den = dx * ey - dy * ex
-    if abs(den) < 1e-12:
+    den = dx * ey - dy * ex  # < 0: the ray crosses the edge from outside to inside
+    if den > -1e-12:
         return np.inf, 0.0
     ax = x1 - ox
     ay = y1 - oy
@@ -35,8 +39,7 @@ def _ray_segment(ox, oy, dx, dy, x1, y1, x2, y2):
     u = (ax * dy - ay * dx) / den
     if u < 0.0 or u > 1.0 or t < -_INSIDE_TOLERANCE:
         return np.inf, 0.0
-    facing = abs(den) / math.sqrt(ex * ex + ey * ey)
-    return max(t, 0.0), facing
+    return max(t, 0.0), -den / math.sqrt(ex * ex + ey * ey)
 
 
 @njit(cache=True)
