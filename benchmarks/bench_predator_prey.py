@@ -16,7 +16,6 @@ import argparse
 import dataclasses
 import time
 
-import numpy as np
 
 from marl_robobo.envs import predator_prey_v0
 from marl_robobo.sim import load_scenario

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.scenario import PoseSpec, RobotSpec
+from marl_robobo.sim.scenario import RobotSpec
 
 
 def scenario_with(n_robots: int):

@@ -54,7 +54,7 @@ def _train_job(protocol_name: str, seed: int, out: str, epochs: int | None, step
     return protocol_name, seed, str(run_dir)
 
 
-def _evaluate_job(protocol_name: str, runs: list, epochs: int | None, steps: int | None, episodes: int | None) -> pd.DataFrame:
+def _evaluate_job(protocol_name: str, runs: list, steps: int | None, episodes: int | None) -> pd.DataFrame:
     import dataclasses
 
     from marl_robobo.evaluation import evaluate_runs
@@ -93,7 +93,7 @@ def reproduce(
             runs.setdefault(name, []).append((seed, run_dir))
         for name in runs:
             runs[name].sort()
-        futures = {pool.submit(_evaluate_job, name, runs[name], epochs, steps, episodes): name for name in runs}
+        futures = {pool.submit(_evaluate_job, name, runs[name], steps, episodes): name for name in runs}
         evaluations = {}
         for future in tqdm(as_completed(futures), total=len(futures), desc="evaluating", unit="protocol", disable=not progress):
             evaluations[futures[future]] = future.result()

@@ -137,14 +137,15 @@ def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):
     return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
 
 
-def make_agent(protocol: Protocol, env: RoboboTaskEnv, table: QTable | None = None) -> QLearningAgent:
-    task = env.task
+def make_agent(protocol: Protocol, task: str, states, actions, table: QTable | None = None) -> QLearningAgent:
+    """The protocol's learner over a table with these labels: the given one, checked, or zeros."""
+    actions = tuple(actions)
     if table is None:
-        table = QTable(task.name, task.states, tuple(a.name for a in task.actions))
+        table = QTable(task, states, actions)
     else:
-        table.check_fits(task.name, task.states, [a.name for a in task.actions])
-    cls = SarsaAgent if protocol.learning.algorithm == "sarsa" else QLearningAgent
+        table.check_fits(task, states, actions)
     spec = protocol.learning
+    cls = SarsaAgent if spec.algorithm == "sarsa" else QLearningAgent
     return cls(table, spec.alpha, spec.gamma, spec.update_rule)
 
 
@@ -204,17 +205,13 @@ def load_tables(run_dir: str | Path) -> dict[str, QTable]:
 
 def make_learners(protocol: Protocol, env, tables: dict[str, QTable]) -> dict[str, QLearningAgent]:
     """One agent per learning robot, each owning its own table (given, or new and zero)."""
+    actions = [a.name for a in env.task.actions]
     if protocol.task != "predator_prey":
-        return {SINGLE: make_agent(protocol, env, tables.get(SINGLE))}
-    spec = protocol.learning
-    cls = SarsaAgent if spec.algorithm == "sarsa" else QLearningAgent
-    learners = {}
-    for name in env.possible_agents:
-        task, states = env.agent_table_labels(name)
-        table = tables.get(name) or QTable(task, states, tuple(a.name for a in env.task.actions))
-        table.check_fits(task, states, [a.name for a in env.task.actions])
-        learners[name] = cls(table, spec.alpha, spec.gamma, spec.update_rule)
-    return learners
+        return {SINGLE: make_agent(protocol, env.task.name, env.task.states, actions, tables.get(SINGLE))}
+    return {
+        name: make_agent(protocol, *env.agent_table_labels(name), actions, tables.get(name))
+        for name in env.possible_agents
+    }
 
 
 def learning_sides(protocol: Protocol, epoch: int) -> set[str]:

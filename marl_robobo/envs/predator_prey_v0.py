@@ -13,13 +13,12 @@
 
 from __future__ import annotations
 
-import functools
 
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from marl_robobo.controllers import scripted
 from marl_robobo.envs.common import check_modes, feature_space_high, features, ir_states
@@ -258,8 +257,8 @@ def parallel_env(**kwargs) -> PredatorPreyEnv:
 
 
 def raw_env(**kwargs):
-    """The AEC version, without PettingZoo's order-enforcing wrapper's checks removed."""
-    return parallel_to_aec(parallel_env(**kwargs))
+    """The AEC version without PettingZoo's order-enforcing wrapper (``env()`` has it)."""
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
 
 
 def env(**kwargs):

@@ -21,7 +21,7 @@ import pymunk
 from marl_robobo.sim import geometry
 from marl_robobo.sim.scenario import DriveSpec
 
-COMMAND_LIMIT = 100
+COMMAND_LIMIT = 100  # wheel commands are integers in -100..100, as on the robot
 _ARC_LIMIT = 1e4  # m: arcs of a larger radius are driven as straight lines
 _MOTION_CACHE = 256  # command pairs remembered per robot
 
@@ -32,7 +32,7 @@ _set_position = pymunk.Body.position.fset
 _set_velocity = pymunk.Body.velocity.fset
 _set_angle = pymunk.Body.angle.fset
 _set_angular_velocity = pymunk.Body.angular_velocity.fset
-_set_anchor_a = pymunk.PivotJoint.anchor_a.fset  # wheel commands are integers in -100..100, as on the robot
+_set_anchor_a = pymunk.PivotJoint.anchor_a.fset
 # CoppeliaSim's Robobo motor: steady wheel speed in deg/s for a command v in 0..100.
 _COPPELIASIM_CUBIC = (1.646e-6, -2.85e-3, 6.649, 51.14)
 

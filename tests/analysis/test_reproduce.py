@@ -1,6 +1,5 @@
 """`marl-robobo reproduce` on a tiny budget, and the notebooks executed on its results."""
 
-import os
 from pathlib import Path
 
 import nbformat
