@@ -125,7 +125,9 @@ class PredatorPreyEnv(ParallelEnv):
             else:
                 self.scripted_prey[i] = f"prey_{k}"
         self.possible_agents = list(self.robot_of)
-        self._detectors = {"predator": BlobDetector((self.task.prey_colour,)), "prey": BlobDetector((self.task.predator_colour,))}
+        detectors = {"predator": BlobDetector((self.task.prey_colour,)), "prey": BlobDetector((self.task.predator_colour,))}
+        self._detector_of = [detectors[r.role] for r in self.scenario.robots]  # each robot looks for the other role
+        self._names_of = [self._state_names(i) for i in range(len(self.scenario.robots))]
         n = len(self.task.actions)
         high = feature_space_high(self.scenario, with_blob=True)
         self._observation_spaces = {
@@ -146,12 +148,15 @@ class PredatorPreyEnv(ParallelEnv):
     def _role(self, robot: int) -> str:
         return self.scenario.robots[robot].role
 
-    def _sense(self, robot: int):
-        readings = self.world.ir().readings[robot]
-        detector = self._detectors[self._role(robot)]
-        (blob,) = self.world.blobs(robot, detector).values()
-        state = target_state(self.task.ir, self.task.blobs, readings, blob, self._memory[robot])
-        return readings, blob, state
+    def _sense_all(self) -> list[tuple]:
+        """Every robot's IR readings, target blob and discrete state after a step or reset."""
+        readings, frames = self.world.ir().readings, self.world.camera_frames()
+        ir, blobs, memory = self.task.ir, self.task.blobs, self._memory
+        sensed = []
+        for i, detector in enumerate(self._detector_of):
+            (blob,) = detector.detect(frames[i]).values()
+            sensed.append((readings[i], blob, target_state(ir, blobs, readings[i], blob, memory[i])))
+        return sensed
 
     def _observation(self, agent: str, readings, blob, state: int):
         if self.observation_mode == "discrete":
@@ -179,7 +184,7 @@ class PredatorPreyEnv(ParallelEnv):
         self._steps = 0
         self._controllers = {i: scripted(self.scenario.robots[i].controller, self.scenario.robots[i].difficulty)
                              for i in self.scripted_prey}  # fmt: skip
-        self._sensed = {i: self._sense(i) for i in range(len(self.scenario.robots))}
+        self._sensed = self._sense_all()
         observations = {a: self._observation(a, *self._sensed[self.robot_of[a]]) for a in self.agents}
         infos = {a: self._agent_info(self.robot_of[a], {}, 0) for a in self.agents}
         return observations, infos
@@ -187,7 +192,7 @@ class PredatorPreyEnv(ParallelEnv):
     def _agent_info(self, robot: int, terms: dict, captures: int) -> dict:
         state = self._sensed[robot][2]
         return {
-            "state": state, "state_name": self._state_names(robot)[state], "reward_terms": terms,
+            "state": state, "state_name": self._names_of[robot][state], "reward_terms": terms,
             "sees_target": state in SEEN, "sees_target_close": state in SEEN_CLOSE, "captures": captures,
         }  # fmt: skip
 
@@ -195,12 +200,12 @@ class PredatorPreyEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for agent(s) {missing}; every agent in env.agents needs one")
-        n_actions = len(self.task.actions)
+        n_actions, robots = len(self.task.actions), self.world.robots
         for agent in self.agents:
             action = actions[agent]
             if not isinstance(action, (int, np.integer)) or not 0 <= action < n_actions:
                 raise ValueError(f"action of {agent} must be an integer in 0..{n_actions - 1}, got {action!r}")
-            self.world.set_wheels(self.robot_of[agent], *wheel_commands(self.task.actions[int(action)], self.np_random))
+            robots[self.robot_of[agent]].set_wheels(*wheel_commands(self.task.actions[int(action)], self.np_random))
         for robot, controller in self._controllers.items():
             commands = (0, 0) if robot in self._captured else controller.act(*self._sensed[robot][:2], self.np_random)
             self.world.set_wheels(robot, *commands)
@@ -217,7 +222,7 @@ class PredatorPreyEnv(ParallelEnv):
         self._captured |= newly
         for prey in newly:
             self.world.set_wheels(prey, 0, 0)
-        self._sensed = {i: self._sense(i) for i in range(len(self.scenario.robots))}
+        self._sensed = self._sense_all()
         close_by = sum(self._sensed[p][2] in SEEN_CLOSE for p in self.predators)
 
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}

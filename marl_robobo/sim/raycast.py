@@ -65,19 +65,27 @@ def _ray_circle(ox, oy, dx, dy, cx, cy, r):
 
 
 @njit(cache=True)
-def _nearest_solid(ox, oy, dx, dy, skip, edges, edge_obj, circles, circle_obj, obj_ir, obj_active):
+def _segment_distance(px, py, x1, y1, x2, y2):
+    """Distance from a point to a segment."""
+    ex = x2 - x1
+    ey = y2 - y1
+    length2 = ex * ex + ey * ey
+    u = 0.0 if length2 == 0.0 else min(max(((px - x1) * ex + (py - y1) * ey) / length2, 0.0), 1.0)
+    dx = x1 + u * ex - px
+    dy = y1 + u * ey - py
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def _nearest_solid(ox, oy, dx, dy, edges, near_edges, n_edges, circles, near_circles, n_circles):
     best = np.inf
-    for k in range(edges.shape[0]):
-        o = edge_obj[k]
-        if o == skip or not obj_active[o] or not obj_ir[o]:
-            continue
+    for m in range(n_edges):
+        k = near_edges[m]
         t, _ = _ray_segment(ox, oy, dx, dy, edges[k, 0], edges[k, 1], edges[k, 2], edges[k, 3])
         if t < best:
             best = t
-    for k in range(circles.shape[0]):
-        o = circle_obj[k]
-        if o == skip or not obj_active[o] or not obj_ir[o]:
-            continue
+    for m in range(n_circles):
+        k = near_circles[m]
         t, _ = _ray_circle(ox, oy, dx, dy, circles[k, 0], circles[k, 1], circles[k, 2])
         if t < best:
             best = t
@@ -94,10 +102,32 @@ def cast_ir(
     poses (N, 3) x, y, heading; sensors (S, 3) x, y, yaw in the robot frame; fan (F,) ray
     offsets. The reading is the simulated response, the sum over the fan of
     ``gain * max(d, min_distance) ** -exponent`` for rays that hit within range; the
-    distance is the nearest hit, inf where nothing is in range.
+    distance is the nearest hit, inf where nothing is in range. Each robot's rays are only
+    tested against the edges and circles that come within their reach of it.
     """
+    reach = _INSIDE_TOLERANCE + ir_range
+    mount = 0.0
+    for j in range(sensors.shape[0]):
+        mount = max(mount, math.sqrt(sensors[j, 0] ** 2 + sensors[j, 1] ** 2))
+    reach += mount
+    near_edges = np.empty(edges.shape[0], dtype=np.int64)
+    near_circles = np.empty(circles.shape[0], dtype=np.int64)
     for i in range(poses.shape[0]):
         x, y, h = poses[i, 0], poses[i, 1], poses[i, 2]
+        n_edges = 0
+        for k in range(edges.shape[0]):
+            o = edge_obj[k]
+            if o != robot_obj[i] and obj_active[o] and obj_ir[o]:
+                if _segment_distance(x, y, edges[k, 0], edges[k, 1], edges[k, 2], edges[k, 3]) <= reach:
+                    near_edges[n_edges] = k
+                    n_edges += 1
+        n_circles = 0
+        for k in range(circles.shape[0]):
+            o = circle_obj[k]
+            if o != robot_obj[i] and obj_active[o] and obj_ir[o]:
+                if math.sqrt((circles[k, 0] - x) ** 2 + (circles[k, 1] - y) ** 2) - circles[k, 2] <= reach:
+                    near_circles[n_circles] = k
+                    n_circles += 1
         c, s = math.cos(h), math.sin(h)
         for j in range(sensors.shape[0]):
             sx = x + c * sensors[j, 0] - s * sensors[j, 1]
@@ -106,9 +136,7 @@ def cast_ir(
             best = np.inf
             for f in range(fan.shape[0]):
                 a = h + sensors[j, 2] + fan[f]
-                d = _nearest_solid(
-                    sx, sy, math.cos(a), math.sin(a), robot_obj[i], edges, edge_obj, circles, circle_obj, obj_ir, obj_active
-                )
+                d = _nearest_solid(sx, sy, math.cos(a), math.sin(a), edges, near_edges, n_edges, circles, near_circles, n_circles)
                 if d <= ir_range:
                     total += gain * max(d, min_distance) ** -exponent
                     best = min(best, d)
@@ -224,9 +252,7 @@ def render_cameras(
         for col in range(width):  # the ray of each column, in the world frame
             col_dx[col] = c * col_cos[col] - s * col_sin[col]
             col_dy[col] = s * col_cos[col] + c * col_sin[col]
-        zflat = zbuf.reshape(-1)
-        for p in range(zflat.shape[0]):
-            zflat[p] = np.inf
+        zbuf.fill(np.inf)
         flat = out[i].reshape(-1)
         for p in range(flat.shape[0]):
             flat[p] = background_flat[p]

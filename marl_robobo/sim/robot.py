@@ -18,6 +18,11 @@ import math
 
 import pymunk
 
+# Robots are aimed and read at every control step. pymunk's Body and PivotJoint properties are
+# one-line wrappers of these Chipmunk calls (pymunk 7), behind a typing mixin's __setattr__;
+# calling Chipmunk directly does the same work at a third of the cost.
+from pymunk._chipmunk_cffi import lib as _cp
+
 from marl_robobo.sim import geometry
 from marl_robobo.sim.scenario import DriveSpec
 
@@ -25,14 +30,6 @@ COMMAND_LIMIT = 100  # wheel commands are integers in -100..100, as on the robot
 _ARC_LIMIT = 1e4  # m: arcs of a larger radius are driven as straight lines
 _MOTION_CACHE = 256  # command pairs remembered per robot
 
-# aim() runs for every robot at every control step. pymunk's bodies route attribute writes
-# through a typing mixin's __setattr__, which doubles their cost; the properties' own
-# setters do the same work without it.
-_set_position = pymunk.Body.position.fset
-_set_velocity = pymunk.Body.velocity.fset
-_set_angle = pymunk.Body.angle.fset
-_set_angular_velocity = pymunk.Body.angular_velocity.fset
-_set_anchor_a = pymunk.PivotJoint.anchor_a.fset
 # CoppeliaSim's Robobo motor: steady wheel speed in deg/s for a command v in 0..100.
 _COPPELIASIM_CUBIC = (1.646e-6, -2.85e-3, 6.649, 51.14)
 
@@ -67,6 +64,7 @@ class Robot:
         self.gear = pymunk.GearJoint(self.control, self.body, 0.0, 1.0)
         self.gear.max_bias = 0.0
         self.gear.max_force = drive.max_torque
+        self._body_ptr, self._control_ptr, self._pivot_ptr = self.body._body, self.control._body, self.pivot._constraint
         self.commands = (0, 0)
         self._motions: dict = {}  # (left, right) -> what _motion() gives for it
         self._straight = True  # whether the control body drives a straight line
@@ -102,31 +100,30 @@ class Robot:
 
     def aim(self) -> None:
         """Set the control body moving along the arc the held commands drive from the current pose."""
-        body, control = self.body, self.control
-        x, y = body.position
-        heading = body.angle
+        control = self._control_ptr
+        x, y, heading = self.pose
         # The control body's angle stays 0: its local frame is the world's, up to translation.
         if abs(self.turn_rate) * _ARC_LIMIT > abs(self.forward_speed):
             radius = self.forward_speed / self.turn_rate  # m, positive: centre to the left
             cx, cy = x - radius * math.sin(heading), y + radius * math.cos(heading)
-            _set_position(control, (cx, cy))
+            _cp.cpBodySetPosition(control, (cx, cy))
             if self._straight:
-                _set_velocity(control, (0.0, 0.0))
+                _cp.cpBodySetVelocity(control, (0.0, 0.0))
                 self._straight = False
-            _set_anchor_a(self.pivot, (x - cx, y - cy))
+            _cp.cpPivotJointSetAnchorA(self._pivot_ptr, (x - cx, y - cy))
         else:  # a straight line: the centre of rotation is out of reach
-            _set_position(control, (x, y))
-            _set_velocity(control, (self.forward_speed * math.cos(heading), self.forward_speed * math.sin(heading)))
-            _set_anchor_a(self.pivot, (0.0, 0.0))
+            _cp.cpBodySetPosition(control, (x, y))
+            _cp.cpBodySetVelocity(control, (self.forward_speed * math.cos(heading), self.forward_speed * math.sin(heading)))
+            _cp.cpPivotJointSetAnchorA(self._pivot_ptr, (0.0, 0.0))
             self._straight = True
-        _set_angular_velocity(control, self.turn_rate)
-        _set_angle(control, 0.0)
+        _cp.cpBodySetAngularVelocity(control, self.turn_rate)
+        _cp.cpBodySetAngle(control, 0.0)
 
     @property
     def pose(self) -> tuple[float, float, float]:
         """(x, y, heading) of the wheel axle centre, in m and rad."""
-        x, y = self.body.position
-        return x, y, self.body.angle
+        position = _cp.cpBodyGetPosition(self._body_ptr)
+        return position.x, position.y, _cp.cpBodyGetAngle(self._body_ptr)
 
     @property
     def wheel_speeds(self) -> tuple[float, float]:

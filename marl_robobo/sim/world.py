@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk_cffi import lib as _cp
 
 from marl_robobo.sim import geometry, placement, raycast, sensors
 from marl_robobo.sim.camera import Camera
@@ -212,8 +213,14 @@ class World:
         for robot in self.robots:
             robot.aim()
         space, dt = self.space, physics.dt
-        for _ in range(substeps):
-            space.step(dt)
+        for k in range(substeps):
+            # pymunk's Space.step wraps Chipmunk's with bookkeeping for bodies added since the
+            # last step and for changes made inside callbacks. Only the first substep can need
+            # it (ours only record), so the others call Chipmunk directly, at half the cost.
+            if k == 0:
+                space.step(dt)
+            else:
+                _cp.cpSpaceStep(space._space, dt)
             if self._pending_food:
                 for robot_index, food in self._pending_food:
                     self._eat(robot_index, food)
@@ -242,7 +249,7 @@ class World:
         if self._poses is None:
             poses = self._pose_buffer
             for i, robot in enumerate(self.robots):
-                (poses[i, 0], poses[i, 1]), poses[i, 2] = robot.body.position, robot.body.angle
+                poses[i] = robot.pose
             self._poses = poses.copy()
             self.scene.place_robots(self._poses)
         return self._poses
