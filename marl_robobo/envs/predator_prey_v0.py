@@ -70,7 +70,9 @@ class PredatorPreyEnv(ParallelEnv):
 
     ## Rewards
     Predator: the state's reward (term ``state``), plus ``capture_reward`` per capture (term
-    ``capture``, 0 in the paper). Learning prey: ``survive`` each step, ``seen_close`` for
+    ``capture``), ``collision_reward`` in every step it touches a wall or an obstacle (term
+    ``collision``) and ``obstacle_reward`` in every step in an object state (term
+    ``obstacle``), all 0 in the paper. Learning prey: ``survive`` each step, ``seen_close`` for
     every predator that sees it close, ``captured`` when caught (:class:`PreyRewards`).
 
     ## Episode End
@@ -84,7 +86,7 @@ class PredatorPreyEnv(ParallelEnv):
 
     ## Arguments
     ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_steps``,
-    ``capture_reward``, ``prey_rewards``, ``ir_threshold``, ``close_area``, ``render_mode``.
+    ``capture_reward``, ``collision_reward``, ``obstacle_reward``, ``prey_rewards``, ``ir_threshold``, ``close_area``, ``render_mode``.
     """
 
     metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array"], "render_fps": 5, "is_parallelizable": True}
@@ -95,6 +97,8 @@ class PredatorPreyEnv(ParallelEnv):
         observation: str = "discrete",
         max_steps: int = 500,
         capture_reward: float = 0.0,
+        collision_reward: float = 0.0,
+        obstacle_reward: float = 0.0,
         prey_rewards: PreyRewards = PreyRewards(),
         ir_threshold: float | None = None,
         close_area: float = 0.02,
@@ -108,7 +112,7 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"{self.scenario.source}: predator-prey needs robots of role 'predator' and 'prey', got {roles}")
         self.task = Chase(
             ir=ir_states(self.scenario, ir_threshold), blobs=BlobStates(close_area=close_area),
-            prey_rewards=prey_rewards, capture_reward=capture_reward,
+            prey_rewards=prey_rewards, capture_reward=capture_reward, collision_reward=collision_reward, obstacle_reward=obstacle_reward,
         )  # fmt: skip
         self.observation_mode, self.max_steps = observation, max_steps
         self.render_mode, self.render_size = render_mode, render_size
@@ -230,7 +234,8 @@ class PredatorPreyEnv(ParallelEnv):
         for agent in self.agents:
             robot = self.robot_of[agent]
             if robot in captures:
-                terms = self.task.predator_terms(self._sensed[robot][2], captures[robot])
+                touching = not events.contacts[robot].isdisjoint(("wall", "obstacle"))
+                terms = self.task.predator_terms(self._sensed[robot][2], captures[robot], touching)
                 terminations[agent] = all_caught
             else:
                 terms = self.task.prey_terms(close_by, robot in newly)

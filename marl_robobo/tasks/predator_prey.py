@@ -18,6 +18,7 @@ PREDATOR_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 20, 10, -10, -10, -10, -10, 
 PREY_STATES: tuple[str, ...] = target_states("predator")
 SEEN = range(0, 6)  # state indices in which the target is in view
 SEEN_CLOSE = range(3, 6)
+OBSTACLE = range(6, 9)  # object front, left, right
 
 
 @dataclass(frozen=True)
@@ -31,13 +32,21 @@ class PreyRewards:
 
 @dataclass(frozen=True)
 class Chase:
-    """The predator's and the learning prey's tables; ``capture_reward`` (0 in the paper)
-    adds a term to a predator's reward when it captures a prey."""
+    """The predator's and the learning prey's tables, and optional terms for the predator.
+
+    The paper's table pays -10 alike for searching open floor, shuttling in front of a wall
+    and pushing against one, and pays for keeping the prey in view, which a capture ends.
+    Named terms, all 0 in the paper, change that: ``capture_reward`` per prey captured,
+    ``collision_reward`` in every step the body touches a wall or an obstacle, and
+    ``obstacle_reward`` in every step spent in an object state.
+    """
 
     ir: IRStates = IRStates()
     blobs: BlobStates = BlobStates()
     prey_rewards: PreyRewards = PreyRewards()
     capture_reward: float = 0.0
+    collision_reward: float = 0.0
+    obstacle_reward: float = 0.0
     name: str = "predator_prey"
     predator_states: tuple[str, ...] = PREDATOR_STATES
     prey_states: tuple[str, ...] = PREY_STATES
@@ -46,10 +55,14 @@ class Chase:
     prey_colour: str = "red"
     predator_colour: str = "yellow"
 
-    def predator_terms(self, state: int, captures: int) -> dict[str, float]:
+    def predator_terms(self, state: int, captures: int, touching: bool = False) -> dict[str, float]:
         terms = {"state": float(self.predator_rewards[state])}
         if self.capture_reward:
             terms["capture"] = self.capture_reward * captures
+        if self.collision_reward:
+            terms["collision"] = self.collision_reward * touching
+        if self.obstacle_reward:
+            terms["obstacle"] = self.obstacle_reward if state in OBSTACLE else 0.0
         return terms
 
     def prey_terms(self, seen_close_by: int, captured: bool) -> dict[str, float]:
