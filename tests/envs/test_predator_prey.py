@@ -87,6 +87,30 @@ def test_capture_is_contact_and_ends_the_episode():
     assert 3 <= step < 20
 
 
+def test_predator_terms_for_capture_walls_and_obstacles():
+    options = {"capture_reward": 1000.0, "collision_reward": -20.0, "obstacle_reward": -10.0}
+    predator = RobotSpec("predator_0", "yellow", "predator", PoseSpec(0.2, 1.0, 180.0))  # facing the wall at x = 0
+    prey = RobotSpec("prey_0", "red", "prey", PoseSpec(1.8, 1.0, 0.0), controller="stationary")  # behind it
+    env = predator_prey_v0.parallel_env(scenario=with_robots(predator, prey), **options)
+    env.reset(seed=0)
+    seen = []
+    for _ in range(30):
+        _, rewards, _, _, infos = env.step({"predator_0": 0})
+        seen.append((infos["predator_0"]["state_name"], infos["predator_0"]["reward_terms"], rewards["predator_0"]))
+    in_front = [terms for state, terms, _ in seen if state == "object_front"]
+    assert in_front and all(terms["obstacle"] == -10.0 for terms in in_front)
+    assert all(terms["obstacle"] == 0.0 for state, terms, _ in seen if not state.startswith("object"))
+    assert seen[-1][1]["collision"] == -20.0  # pushed against the wall by now
+    assert seen[-1][2] == sum(seen[-1][1].values()) == -10.0 - 10.0 - 20.0
+    assert seen[0][1]["collision"] == 0.0
+
+    env = predator_prey_v0.parallel_env(scenario=facing(0.5), **options)
+    env.reset(seed=0)
+    while env.agents:
+        _, rewards, _, _, infos = env.step({"predator_0": 0})
+    assert infos["predator_0"]["reward_terms"]["capture"] == 1000.0 and rewards["predator_0"] > 1000.0
+
+
 def test_learning_prey_is_penalised_when_captured():
     env = predator_prey_v0.parallel_env(scenario=facing(0.5, prey_controller="learning", prey_heading=180.0))
     env.reset(seed=0)
