@@ -4,8 +4,8 @@ Both are stepped with random actions through their parallel API. Ours is the 1 v
 arena with both robots learning agents, each with full sensing every step (8 IR readings, a
 rendered camera frame, OpenCV blob detection). simple_tag (from ``mpe2``, a benchmark-only
 extra: ``pip install mpe2``) has 3 adversaries and 1 good agent. Then the cost per robot from
-2 to 16 robots. The machine is shared, so each figure is the best of several repeats, and the
-two environments are measured in turns.
+2 to 16 robots. The machine is shared: the two environments are measured in short alternating
+rounds, and the figures are the best round of each and the median of the rounds' ratios.
 
 Run: ``python benchmarks/bench_predator_prey.py``.
 """
@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import time
 
+import numpy as np
 
 from marl_robobo.envs import predator_prey_v0
 from marl_robobo.sim import load_scenario
@@ -49,8 +50,8 @@ def crowd(n: int):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=1500)
-    parser.add_argument("--repeats", type=int, default=8)
+    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--repeats", type=int, default=20)
     args = parser.parse_args()
 
     ours = predator_prey_v0.parallel_env(scenario="predator_prey_learning", max_steps=10**9)
@@ -61,15 +62,19 @@ def main() -> None:
     except ImportError:
         tag = None
         print("mpe2 is not installed (pip install mpe2): simple_tag is left out")
-    best_ours, best_tag = 0.0, 0.0
+    # Short alternating rounds: both environments see the same machine in each round, so the
+    # ratio of a round is a fair one even while the machine's speed drifts.
+    rounds = []
     for _ in range(args.repeats):
-        best_ours = max(best_ours, agent_steps_per_second(ours, args.steps))
-        if tag is not None:
-            best_tag = max(best_tag, agent_steps_per_second(tag, args.steps))
-    print(f"predator_prey_v0 1v1, full sensing: {best_ours:10,.0f} agent-steps/s")
+        rate = agent_steps_per_second(ours, args.steps)
+        rounds.append((rate, agent_steps_per_second(tag, args.steps) if tag is not None else float("nan")))
+    rates = np.array(rounds)
+    print(f"predator_prey_v0 1v1, full sensing: {rates[:, 0].max():10,.0f} agent-steps/s (best of {args.repeats} rounds)")
     if tag is not None:
-        print(f"mpe2 simple_tag 3v1:                {best_tag:10,.0f} agent-steps/s")
-        print(f"ratio:                              {best_ours / best_tag:10.2f} (target >= 2)")
+        ratios = rates[:, 0] / rates[:, 1]
+        print(f"mpe2 simple_tag 3v1:                {rates[:, 1].max():10,.0f} agent-steps/s")
+        print(f"ratio of the bests:                 {rates[:, 0].max() / rates[:, 1].max():10.2f} (target >= 2)")
+        print(f"ratio per round:                    {np.median(ratios):10.2f} median, {ratios.min():.2f} to {ratios.max():.2f}")
 
     print(f"\n{'robots':>6} {'env-steps/s':>12} {'agent-steps/s':>14} {'us per robot-step':>18}")
     for n in (2, 4, 8, 16):

@@ -83,6 +83,7 @@ class World:
         self.space.collision_slop = _COLLISION_SLOP
         self.space.iterations = 10
         self.time, self.steps = 0.0, 0
+        self._dt, self._substeps = sc.physics.dt, sc.physics.substeps
         self._shape_robot: dict[pymunk.Shape, int] = {}
         self._shape_food: dict[pymunk.Shape, int] = {}
         self._food_shapes: list[pymunk.Shape] = []
@@ -147,6 +148,7 @@ class World:
         self.space.on_collision(ROBOT, FOOD, begin=self._on_food)
         self._pending_food: list[tuple[int, int]] = []  # filled by the callback, emptied after each substep
         self.events = StepEvents([set() for _ in self.robots])
+        self._fresh_space = True
         self._invalidate()
 
     # ------------------------------------------------------------------ collisions (record only)
@@ -206,19 +208,21 @@ class World:
 
     def step(self, duration: float | None = None) -> StepEvents:
         """Advance by one control step (or ``duration`` seconds) with the wheel commands held."""
-        physics = self.scenario.physics
-        substeps = physics.substeps if duration is None else max(1, round(duration / physics.dt))
+        dt = self._dt
+        substeps = self._substeps if duration is None else max(1, round(duration / dt))
         # Released touches are deleted, so what is left is what still touches.
         self.events = StepEvents([set(touching) for touching in self._touching], set(self._touching_pairs))
         for robot in self.robots:
             robot.aim()
-        space, dt = self.space, physics.dt
-        for k in range(substeps):
+        space = self.space
+        for _ in range(substeps):
             # pymunk's Space.step wraps Chipmunk's with bookkeeping for bodies added since the
-            # last step and for changes made inside callbacks. Only the first substep can need
-            # it (ours only record), so the others call Chipmunk directly, at half the cost.
-            if k == 0:
+            # last step and for changes made inside callbacks. Only the first step of a fresh
+            # space needs it (our callbacks only record, and food is removed between steps), so
+            # the others call Chipmunk directly, at half the cost.
+            if self._fresh_space:
                 space.step(dt)
+                self._fresh_space = False
             else:
                 _cp.cpSpaceStep(space._space, dt)
             if self._pending_food:
