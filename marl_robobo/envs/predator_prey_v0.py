@@ -86,7 +86,8 @@ class PredatorPreyEnv(ParallelEnv):
 
     ## Arguments
     ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_steps``,
-    ``capture_reward``, ``collision_reward``, ``obstacle_reward``, ``prey_rewards``, ``ir_threshold``, ``close_area``, ``render_mode``.
+    ``capture_reward``, ``collision_reward``, ``obstacle_reward``, ``prey_rewards``,
+    ``ir_threshold``, ``close_area``, ``render_mode``.
     """
 
     metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array"], "render_fps": 5, "is_parallelizable": True}
@@ -112,7 +113,8 @@ class PredatorPreyEnv(ParallelEnv):
             raise ValueError(f"{self.scenario.source}: predator-prey needs robots of role 'predator' and 'prey', got {roles}")
         self.task = Chase(
             ir=ir_states(self.scenario, ir_threshold), blobs=BlobStates(close_area=close_area),
-            prey_rewards=prey_rewards, capture_reward=capture_reward, collision_reward=collision_reward, obstacle_reward=obstacle_reward,
+            prey_rewards=prey_rewards, capture_reward=capture_reward,
+            collision_reward=collision_reward, obstacle_reward=obstacle_reward,
         )  # fmt: skip
         self.observation_mode, self.max_steps = observation, max_steps
         self.render_mode, self.render_size = render_mode, render_size

@@ -97,8 +97,7 @@ class IRStates:
     def classify(self, readings: np.ndarray) -> Obstacle:
         """The obstacle state of eight IR readings (in IR_NAMES order)."""
         t = self.threshold
-        values = readings.tolist()
-        if max(values) <= t:  # the usual case: nothing in range
+        if max(readings.tolist()) <= t:  # the usual case: nothing in range
             return Obstacle.NONE
         g = self.strongest_by_group(readings)
         left, right = g["left"], g["right"]
