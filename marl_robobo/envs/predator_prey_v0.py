@@ -236,8 +236,7 @@ class PredatorPreyEnv(ParallelEnv):
         for agent in self.agents:
             robot = self.robot_of[agent]
             if robot in captures:
-                touching = not events.contacts[robot].isdisjoint(("wall", "obstacle"))
-                terms = self.task.predator_terms(self._sensed[robot][2], captures[robot], touching)
+                terms = self.task.predator_terms(self._sensed[robot][2], captures[robot], events.touched_solid(robot))
                 terminations[agent] = all_caught
             else:
                 terms = self.task.prey_terms(close_by, robot in newly)

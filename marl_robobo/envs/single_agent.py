@@ -99,7 +99,7 @@ class RoboboTaskEnv(gym.Env):
         x, y, _ = self.world.poses[0]
         forward = (x - x0) * math.cos(heading) + (y - y0) * math.sin(heading)
         readings, blob, state = self._sense()
-        touching = bool(events.contacts[0] & {"wall", "obstacle"})
+        touching = events.touched_solid(0)
         eaten = len(events.food_eaten)
         new_cells = self.coverage.visit(x, y)
         terms = self.task.reward_terms(state, StepFacts(forward, self._max_forward, touching, eaten, new_cells))

@@ -26,6 +26,7 @@ from marl_robobo.sim.vision import Blob, BlobDetector
 # Collision types, in one place.
 ROBOT, WALL, OBSTACLE, FOOD = 1, 2, 3, 4
 _KIND_NAMES = {WALL: "wall", OBSTACLE: "obstacle", ROBOT: "robot"}
+_SOLID_KINDS = ("wall", "obstacle")
 _COLLISION_SLOP = 0.0005  # m of allowed overlap; pymunk's default (0.1) assumes pixel units
 
 
@@ -36,6 +37,10 @@ class StepEvents:
     contacts: list[set[str]]  # per robot: kinds it touched at any time ("wall", "obstacle", "robot")
     robot_contacts: set[tuple[int, int]] = field(default_factory=set)  # robot index pairs, low first
     food_eaten: list[tuple[int, int]] = field(default_factory=list)  # (robot index, food index)
+
+    def touched_solid(self, robot: int) -> bool:
+        """Whether a robot touched a wall or an obstacle during the step."""
+        return not self.contacts[robot].isdisjoint(_SOLID_KINDS)
 
 
 class IRReading(NamedTuple):
