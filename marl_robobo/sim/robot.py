@@ -64,12 +64,27 @@ class Robot:
         self.gear = pymunk.GearJoint(self.control, self.body, 0.0, 1.0)
         self.gear.max_bias = 0.0
         self.gear.max_force = drive.max_torque
-        self._body_ptr, self._control_ptr, self._pivot_ptr = self.body._body, self.control._body, self.pivot._constraint
+        self._bind()
         self.commands = (0, 0)
         self._motions: dict = {}  # (left, right) -> what _motion() gives for it
         self._straight = True  # whether the control body drives a straight line
         self.forward_speed = 0.0  # m/s the wheels ask for along the heading
         self.turn_rate = 0.0  # rad/s the wheels ask for
+
+    def _bind(self) -> None:
+        """Keep Chipmunk's handles of the bodies and the pivot, which ``aim`` and ``pose`` call."""
+        self._body_ptr, self._control_ptr, self._pivot_ptr = self.body._body, self.control._body, self.pivot._constraint
+
+    # The handles are C pointers: a copied or unpickled robot takes them from its new bodies.
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in ("_body_ptr", "_control_ptr", "_pivot_ptr"):
+            del state[key]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def add_to(self, space: pymunk.Space, pose: tuple[float, float, float]) -> None:
         self.body.position = pose[0], pose[1]

@@ -1,6 +1,8 @@
 """World invariants: robots stay inside, food is eaten on contact, one seed gives one run."""
 
+import copy
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -115,6 +117,24 @@ def test_reset_builds_a_fresh_world_and_same_seed_same_placement():
     world.reset(3)
     assert world.steps == 0 and world.food_left == 7
     assert np.array_equal(first[0], world.poses) and np.array_equal(first[1], world.food_positions)
+
+
+@pytest.mark.parametrize("clone", [copy.deepcopy, lambda w: pickle.loads(pickle.dumps(w))], ids=["deepcopy", "pickle"])
+def test_a_copied_world_goes_on_exactly_as_the_original(clone):
+    """Exactly through contacts when copied before the first step; pymunk does not copy
+    Chipmunk's contact caches, so a copy taken later matches until the next contact."""
+    world = World(load_scenario("oa_obstacles"), seed=0)
+    world.reset(2)
+    twin = clone(world)
+    contacts = 0
+    for w in (world, twin):
+        for i in range(300):
+            w.set_wheels(0, *[(60, 60), (60, 60), (20, 60), (-60, -20)][i % 4])
+            contacts += w.step().touched_solid(0)
+    assert contacts > 0
+    assert np.array_equal(world.poses, twin.poses) and np.array_equal(world.ir().readings, twin.ir().readings)
+    later = clone(world)
+    assert np.array_equal(world.poses, later.poses) and np.array_equal(world.ir().readings, later.ir().readings)
 
 
 def test_a_time_step_that_could_tunnel_is_refused(make_scenario):
