@@ -106,7 +106,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         spec = spec.scaled(epochs, steps)
     runs = []
     for seed in seeds or range(n_seeds):
-        run_dir = out / f"{spec.name}__seed{seed}"
+        run_dir = out / training.run_dir_name(spec, seed)
         metrics = training.train(spec, seed, run_dir, resume=not fresh)
         last = metrics.iloc[-1]
         click.echo(f"{run_dir}: {len(metrics)} epochs, last cumulative reward {last.cumulative_reward:.1f}")
@@ -169,12 +169,10 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
 
             if policy == "braitenberg":
                 raise click.UsageError("predator-prey has the baselines 'learned' and 'random'")
-            tables = _chase_tables(table_path) if policy == "learned" else {}
-            options = _trained_env(tables.values(), env_options)
+            tables, options = _driver(task, policy, table_path, env_options)
             table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, options, policy)
         else:
-            chosen = _policy(policy, table_path)
-            options = _trained_env([chosen.table] if policy == "learned" else [], env_options)
+            chosen, options = _driver(task, policy, table_path, env_options)
             table = run(chosen, task, _load(scenario), episodes, steps, seed, options)
     except (QTableMismatch, KeyError) as err:
         raise click.UsageError(str(err).strip("'\"")) from None
@@ -201,19 +199,26 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
     A learned table runs with the environment options it was trained with (its protocol's
     [env] table, saved in the table); --env-option overrides them.
     """
+    driver, options = _driver(task, policy, table_path, env_options)
     if task == "predator_prey":
         from marl_robobo.multi import render_chase
 
-        tables = _chase_tables(table_path) if policy == "learned" else {}
-        options = _trained_env(tables.values(), env_options)
-        frames = render_chase(tables, _load(scenario), steps, seed, size, options, progress=True)
+        frames = render_chase(driver, _load(scenario), steps, seed, size, options, progress=True)
     else:
         from marl_robobo.evaluation import render_episode
 
-        chosen = _policy(policy, table_path)
-        options = _trained_env([chosen.table] if policy == "learned" else [], env_options)
-        frames = render_episode(chosen, task, _load(scenario), steps, seed, size, options, progress=True)
+        frames = render_episode(driver, task, _load(scenario), steps, seed, size, options, progress=True)
     click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
+
+
+def _driver(task: str, policy: str, table_path: Path | None, env_options) -> tuple:
+    """What drives the robots, and the env options to run it with (a learned table's own, then
+    --env-option): predator-prey tables by agent (none for a baseline), or a single-robot policy."""
+    if task == "predator_prey":
+        tables = _chase_tables(table_path) if policy == "learned" else {}
+        return tables, _trained_env(tables.values(), env_options)
+    chosen = _policy(policy, table_path)
+    return chosen, _trained_env([chosen.table] if policy == "learned" else [], env_options)
 
 
 def _chase_tables(path: Path | None) -> dict:

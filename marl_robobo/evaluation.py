@@ -106,24 +106,21 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
     """Greedy evaluation of the tables of finished runs ``[(seed, run_dir), ...]`` on the
     protocol's evaluation scenarios, beside the baselines (random, and Braitenberg for the
     single-robot tasks), with the same seeds; one row per episode (and agent)."""
-    from pathlib import Path
-
     from tqdm import tqdm
+
+    from marl_robobo.multi import evaluate_chase
 
     ev = protocol.evaluation
     steps = steps or ev.steps
+    tables_of = {seed: load_tables(run_dir) for seed, run_dir in runs}
     frames = []
     for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False, disable=not progress):
-        for seed, run_dir in runs:
-            run_dir = Path(run_dir)
+        for seed, tables in tables_of.items():
             if protocol.task == "predator_prey":
-                from marl_robobo.multi import evaluate_chase
-
-                tables = load_tables(run_dir)
                 for policy in ("learned", "random"):
                     frames.append(evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy))
                 continue
-            policies = [TablePolicy(load_tables(run_dir)[SINGLE]), RandomPolicy(), BraitenbergPolicy()]
+            policies = [TablePolicy(tables[SINGLE]), RandomPolicy(), BraitenbergPolicy()]
             for policy in policies:
                 frames.append(evaluate(policy, protocol.task, scenario, ev.episodes, steps, 1000 + seed, protocol.env))
     table = pd.concat(frames, ignore_index=True)

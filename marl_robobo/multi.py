@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 
-from marl_robobo.learning import SarsaAgent
-
 
 def run_chase_epoch(
     env, learners: dict, epsilon: float, seed: int, learning_sides: set[str], random_sides: frozenset[str] = frozenset()
@@ -33,10 +31,7 @@ def run_chase_epoch(
             s2, done = int(next_obs[agent]), terminations[agent]
             a2 = learner.act(s2, eps[agent])
             if learns[agent]:
-                if isinstance(learner, SarsaAgent):
-                    learner.update(s, a, rewards[agent], s2, done, a2)
-                else:
-                    learner.update(s, a, rewards[agent], s2, done)
+                learner.update(s, a, rewards[agent], s2, done, a2)
             st, info = stats[agent], infos[agent]
             st["steps"] += 1
             st["cumulative_reward"] += rewards[agent]
@@ -71,9 +66,9 @@ def evaluate_chase(
 
     env = parallel_env(scenario=scenario, max_steps=steps, **(env_options or {}))
     learners = {}
-    for k, agent in enumerate(env.possible_agents):
+    labels = [a.name for a in env.task.actions]
+    for agent in env.possible_agents:
         task, states = env.agent_table_labels(agent)
-        labels = [a.name for a in env.task.actions]
         table = tables.get(agent)
         if table is None and policy == "learned":
             raise KeyError(f"no table for agent {agent!r}; tables are given for {sorted(tables)}")
@@ -81,12 +76,12 @@ def evaluate_chase(
             table = QTable(task, states, labels)
         table.check_fits(task, states, labels)
         learners[agent] = QLearningAgent(table)
+    random_sides = {"predator"} if policy == "random" else set()
+    random_sides |= {"prey"} if any(a.startswith("prey") and a not in tables for a in env.possible_agents) else set()
     rows = []
     for episode in range(episodes):
         for k, learner in enumerate(learners.values()):
             learner.rng = np.random.default_rng(epoch_seed(seed, episode, 10 + k))
-        random_sides = {"predator"} if policy == "random" else set()
-        random_sides |= {"prey"} if any(a.startswith("prey") and a not in tables for a in env.possible_agents) else set()
         for row in run_chase_epoch(env, learners, 0.0, epoch_seed(seed, episode, 3), set(), frozenset(random_sides)):
             rows.append({"task": "predator_prey", "scenario": env.scenario.name, "policy": policy, "seed": seed,
                          "episode": episode, **row})  # fmt: skip
@@ -112,7 +107,7 @@ def render_chase(
         if not env.agents:
             break
         actions = {
-            a: greedy_action(tables[a].values[int(observations[a])], rng) if a in tables else int(rng.integers(6))
+            a: greedy_action(tables[a].values[int(observations[a])], rng) if a in tables else int(rng.integers(len(env.task.actions)))
             for a in env.agents
         }
         observations, *_ = env.step(actions)

@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure
 from marl_robobo.learning import QTable
-from marl_robobo.training import load_protocol, train
+from marl_robobo.training import load_protocol, run_dir_name, train
 
 #: The paper's protocol of each task first, then the variants drawn beside it.
 PROTOCOLS: dict[str, tuple[str, ...]] = {
@@ -49,7 +49,7 @@ def _train_job(protocol_name: str, seed: int, out: str, epochs: int | None, step
     protocol = load_protocol(protocol_name)
     if epochs or steps:
         protocol = protocol.scaled(epochs, steps)
-    run_dir = Path(out) / "runs" / f"{protocol.name}__seed{seed}"
+    run_dir = Path(out) / "runs" / run_dir_name(protocol, seed)
     train(protocol, seed, run_dir, progress=False)
     return protocol_name, seed, str(run_dir)
 
@@ -109,9 +109,15 @@ def reproduce(
     return _write_report(out, tasks, metrics, evaluations, runs, figures, gifs)
 
 
-def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[str, list[Path]]:
+def _save(fig, path: Path, drawn: list[Path]) -> None:
     import matplotlib.pyplot as plt
 
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    drawn.append(path)
+
+
+def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[str, list[Path]]:
     drawn: dict[str, list[Path]] = {t: [] for t in tasks}
     for figure in tqdm(FIGURES, desc="figures", unit="figure", disable=not progress):
         task = figure.protocol
@@ -125,16 +131,9 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
             for protocol in protocols:
                 fig = plot_figure(figure, table[table.protocol == protocol])
                 fig.axes[0].set_title(f"{figure.title}\n{protocol}")
-                path = folder / f"{figure.name}_{protocol}.png"
-                fig.savefig(path, dpi=110)
-                plt.close(fig)
-                drawn[task].append(path)
+                _save(fig, folder / f"{figure.name}_{protocol}.png", drawn[task])
             continue
-        fig = plot_figure(figure, own, compare)
-        path = folder / f"{figure.name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        drawn[task].append(path)
+        _save(plot_figure(figure, own, compare), folder / f"{figure.name}.png", drawn[task])
     baselines = {
         "obstacle_avoidance": ("coverage", "share of free cells visited", "Greedy evaluation: coverage"),
         "foraging": ("food_collected", "food items eaten", "Greedy evaluation: food collected"),
@@ -147,16 +146,10 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
                 ev = ev[ev.agent.str.startswith("predator")]
             metric, ylabel, title = baselines[task]
             fig = plot_baselines(ev, metric, ylabel, f"{title} ({protocol})")
-            path = folder / f"baselines_{protocol}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            drawn[task].append(path)
+            _save(fig, folder / f"baselines_{protocol}.png", drawn[task])
             if task == "obstacle_avoidance":
                 fig = plot_baselines(ev, "crashes", "crashes per episode", f"Greedy evaluation: crashes ({protocol})")
-                path = folder / f"baselines_crashes_{protocol}.png"
-                fig.savefig(path, dpi=110)
-                plt.close(fig)
-                drawn[task].append(path)
+                _save(fig, folder / f"baselines_crashes_{protocol}.png", drawn[task])
     return drawn
 
 
@@ -224,7 +217,7 @@ def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
                 f"in the first epoch and {last.seen_steps.mean():.0f} in the last. Greedy evaluation, prey captured per "
                 f"episode: " + ", ".join(f"{k} {v:.2f}" for k, v in captured.items()) + ".\n"
             )
-            if runs.learning.any() and (runs.role == "prey").any() and runs[runs.role == "prey"].learning.any():
+            if runs[runs.role == "prey"].learning.any():  # the prey learns: co-training
                 curves = runs.pivot_table(index="epoch", columns="role", values="cumulative_reward", aggfunc="mean").round(1)
                 lines.append("Co-training, cumulative reward per epoch of both sides (mean over seeds):\n")
                 lines.append(curves.to_markdown() + "\n")

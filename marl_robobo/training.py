@@ -158,20 +158,21 @@ def run_epoch(env: RoboboTaskEnv, agent: QLearningAgent, epsilon: float, seed: i
     """One epoch (an episode of up to the env's max_steps): act, learn, and count."""
     metrics = EpochMetrics()
     state, _ = env.reset(seed=seed)
-    sarsa = isinstance(agent, SarsaAgent)
     action = agent.act(state, epsilon)
     while True:
         next_state, reward, terminated, truncated, info = env.step(action)
         next_action = agent.act(next_state, epsilon)
         if learn:
-            if sarsa:
-                agent.update(state, action, reward, next_state, terminated, next_action)
-            else:
-                agent.update(state, action, reward, next_state, terminated)
+            agent.update(state, action, reward, next_state, terminated, next_action)
         metrics.add(reward, info, env.coverage.share)
         if terminated or truncated:
             return metrics
         state, action = next_state, next_action
+
+
+def run_dir_name(protocol: Protocol, seed: int) -> str:
+    """The folder name of one run: ``<protocol>__seed<N>``, as the CLI and ``reproduce`` write it."""
+    return f"{protocol.name}__seed{seed}"
 
 
 class RunDirectory:

@@ -71,8 +71,11 @@ class QLearningAgent:
             q[state, action] = (1.0 - self.alpha) * q[state, action] + self.alpha * error
         return float(error)
 
-    def update(self, state: int, action: int, reward: float, next_state: int, terminal: bool) -> float:
-        """One Q-learning update; returns the TD error."""
+    def update(
+        self, state: int, action: int, reward: float, next_state: int, terminal: bool, next_action: int | None = None
+    ) -> float:
+        """One Q-learning update; returns the TD error. ``next_action`` is ignored (Q-learning
+        bootstraps from the best next value), so one loop can drive Q-learning and SARSA alike."""
         bootstrap = 0.0 if terminal else self.gamma * self.q[next_state].max()
         return self._apply(state, action, reward + bootstrap)
 
