@@ -167,8 +167,6 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
         if task == "predator_prey":
             from marl_robobo.multi import evaluate_chase
 
-            if policy == "braitenberg":
-                raise click.UsageError("predator-prey has the baselines 'learned' and 'random'")
             tables, options = _driver(task, policy, table_path, env_options)
             table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, options, policy)
         else:
@@ -215,6 +213,8 @@ def _driver(task: str, policy: str, table_path: Path | None, env_options) -> tup
     """What drives the robots, and the env options to run it with (a learned table's own, then
     --env-option): predator-prey tables by agent (none for a baseline), or a single-robot policy."""
     if task == "predator_prey":
+        if policy == "braitenberg":
+            raise click.UsageError("predator-prey has the policies 'learned' and 'random'")
         tables = _chase_tables(table_path) if policy == "learned" else {}
         return tables, _trained_env(tables.values(), env_options)
     chosen = _policy(policy, table_path)

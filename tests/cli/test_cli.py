@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import imageio.v3 as iio
+import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
@@ -67,6 +68,14 @@ def test_evaluate_a_baseline_on_a_map_never_trained_on():
     result = CliRunner().invoke(main, ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_rooms",
                                        "--episodes", "1", "--steps", "20"])  # fmt: skip
     assert result.exit_code == 0 and "oa_rooms" in result.output
+
+
+@pytest.mark.parametrize("command", ["evaluate", "render"])
+def test_predator_prey_refuses_the_braitenberg_baseline(command, tmp_path):
+    result = CliRunner().invoke(main, [command, "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey",
+                                       "--steps", "2", *(["--out", str(tmp_path / "x.gif")] if command == "render" else [])])  # fmt: skip
+    assert result.exit_code == 2 and "'learned' and 'random'" in result.output
+    assert not (tmp_path / "x.gif").exists()
 
 
 def test_the_readme_python_examples_run():
