@@ -120,7 +120,21 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         path = out / f"{spec.name}__evaluation.csv"
         table.to_csv(path, index=False)
         click.echo("greedy evaluation, mean over episodes and seeds:\n" + _summary(table).to_string())
+        if spec.task == "obstacle_avoidance":
+            click.echo(_avoidance_verdict(table))
         click.echo(f"wrote {path}")
+
+
+def _avoidance_verdict(table) -> str:
+    from marl_robobo.evaluation import avoidance_by_run
+
+    runs = avoidance_by_run(table)
+    safe, explores, n = runs["verdict", "safe"], runs["verdict", "explores"], len(runs)
+    return (
+        "learned table per run (seed):\n" + runs.to_string() + "\n"
+        f"{safe.sum()} of {n} runs crash at most 2 times per 1000 steps on every map; "
+        f"{(safe & explores).sum()} of {n} also cover at least 1.5 times the random policy's share of every map"
+    )
 
 
 def _summary(table):

@@ -105,7 +105,8 @@ def evaluate(
 def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = True) -> pd.DataFrame:
     """Greedy evaluation of the tables of finished runs ``[(seed, run_dir), ...]`` on the
     protocol's evaluation scenarios, beside the baselines (random, and Braitenberg for the
-    single-robot tasks), with the same seeds; one row per episode (and agent)."""
+    single-robot tasks), with the same seeds; one row per episode (and agent), ``run`` naming
+    the training seed."""
     from tqdm import tqdm
 
     from marl_robobo.multi import evaluate_chase
@@ -118,11 +119,12 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
         for seed, tables in tables_of.items():
             if protocol.task == "predator_prey":
                 for policy in ("learned", "random"):
-                    frames.append(evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy))
+                    frame = evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy)
+                    frames.append(frame.assign(run=seed))
                 continue
-            policies = [TablePolicy(tables[SINGLE]), RandomPolicy(), BraitenbergPolicy()]
-            for policy in policies:
-                frames.append(evaluate(policy, protocol.task, scenario, ev.episodes, steps, 1000 + seed, protocol.env))
+            for policy in (TablePolicy(tables[SINGLE]), RandomPolicy(), BraitenbergPolicy()):
+                frame = evaluate(policy, protocol.task, scenario, ev.episodes, steps, 1000 + seed, protocol.env)
+                frames.append(frame.assign(run=seed))
     table = pd.concat(frames, ignore_index=True)
     table.insert(1, "protocol", protocol.name)
     return table
@@ -146,3 +148,18 @@ def render_episode(
         if terminated or truncated:
             break
     return frames
+
+
+def avoidance_by_run(table: pd.DataFrame, crash_limit: float = 2.0, coverage_factor: float = 1.5) -> pd.DataFrame:
+    """Per training run of an obstacle-avoidance evaluation (from :func:`evaluate_runs`): the
+    learned table's crashes per 1000 steps on each map and its coverage there as a multiple
+    of the random policy's (both means over episodes), then the verdict: ``safe`` (at most
+    ``crash_limit`` crashes on every map) and ``explores`` (``coverage_factor`` times random's
+    coverage on every map). The means over seeds hide a run that fails on one map."""
+    by = table.groupby(["policy", "run", "scenario"])[["crashes_per_1000_steps", "coverage"]].mean()
+    learned = by.loc["learned"]
+    random_coverage = by.loc["random", "coverage"].groupby("scenario").mean()
+    crashes = learned["crashes_per_1000_steps"].unstack("scenario")
+    coverage = learned["coverage"].unstack("scenario") / random_coverage
+    verdict = pd.DataFrame({"safe": (crashes <= crash_limit).all(axis=1), "explores": (coverage >= coverage_factor).all(axis=1)})
+    return pd.concat({"crashes per 1000 steps": crashes.round(2), "coverage / random": coverage.round(2), "verdict": verdict}, axis=1)

@@ -185,6 +185,8 @@ def _qtable_markdown(table: QTable) -> str:
 
 
 def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
+    from marl_robobo.evaluation import avoidance_by_run
+
     lines = []
     for protocol in PROTOCOLS[task]:
         runs = metrics[metrics.protocol == protocol]
@@ -195,6 +197,15 @@ def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
             summary.columns = [f"{metric}: {policy}" for metric, policy in summary.columns]
             lines.append(f"**{protocol}** ({seeds} seeds). Greedy evaluation, mean crashes per episode and coverage:\n")
             lines.append(summary.round(3).to_markdown() + "\n")
+            by_run = avoidance_by_run(ev)
+            short = {"crashes per 1000 steps": "crashes ", "coverage / random": "cover ", "verdict": ""}
+            by_run.columns = [short[metric] + name for metric, name in by_run.columns]
+            lines.append(
+                "Per run: `crashes` per 1000 steps, and `cover`: coverage as a multiple of the random policy's; "
+                "`safe`: at most 2 crashes per 1000 steps on every map; `explores`: at least 1.5 times "
+                "random's coverage on every map.\n"
+            )
+            lines.append(by_run.to_markdown() + "\n")
         elif task == "foraging":
             done = ev.assign(all_food=ev.food_collected == ev.food_collected.max())
             summary = done.groupby("policy").agg(

@@ -113,3 +113,12 @@ def test_a_table_is_evaluated_in_the_world_it_was_trained_in(tmp_path):
     default_world = evaluate(TablePolicy(table), "obstacle_avoidance", "oa_walls", 2, 200)
     assert by_cli.cumulative_reward.tolist() == same_world.cumulative_reward.tolist()
     assert by_cli.cumulative_reward.tolist() != default_world.cumulative_reward.tolist()
+
+
+def test_train_judges_each_obstacle_avoidance_run(tmp_path):
+    result = CliRunner().invoke(main, ["train", "obstacle_avoidance", "--seeds", "2", "--epochs", "1", "--steps", "20",
+                                       "--out", str(tmp_path)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    per_run = result.output.split("learned table per run (seed):")[1]
+    assert per_run.count("oa_maze") == 2  # crashes and coverage on each evaluation map
+    assert " of 2 runs crash at most 2 times per 1000 steps on every map" in per_run

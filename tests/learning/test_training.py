@@ -85,3 +85,23 @@ def test_every_builtin_protocol_loads_and_trains(name, tmp_path):
     assert protocol.description and protocol.evaluation.scenarios
     metrics = train(protocol.scaled(epochs=1, steps=10), seed=0, out_dir=tmp_path, progress=False)
     assert len(metrics) >= len(protocol.stages)
+
+
+def test_avoidance_by_run_judges_each_run_on_its_worst_map():
+    from marl_robobo.evaluation import avoidance_by_run
+
+    rows = []
+    for run, maze_crashes in [(0, 1), (1, 5)]:
+        for scenario, random_cov, learned_cov in [("oa_maze", 0.10, 0.20), ("oa_walls", 0.20, 0.25)]:
+            rows.append({"policy": "random", "run": run, "scenario": scenario, "crashes_per_1000_steps": 40.0, "coverage": random_cov})
+            crashes = maze_crashes if scenario == "oa_maze" else 0
+            for episode_crashes in (crashes - 1, crashes + 1):  # two episodes, mean `crashes`
+                rows.append({"policy": "learned", "run": run, "scenario": scenario,
+                             "crashes_per_1000_steps": float(episode_crashes), "coverage": learned_cov})  # fmt: skip
+    runs = avoidance_by_run(pd.DataFrame(rows))
+    assert runs[("crashes per 1000 steps", "oa_maze")].tolist() == [1.0, 5.0]
+    assert runs[("coverage / random", "oa_maze")].tolist() == [2.0, 2.0]
+    assert runs[("coverage / random", "oa_walls")].tolist() == [1.25, 1.25]
+    assert runs["verdict", "safe"].tolist() == [True, False]
+    assert runs["verdict", "explores"].tolist() == [False, False]  # 1.25 times random on oa_walls is not 1.5
+    assert avoidance_by_run(pd.DataFrame(rows), coverage_factor=1.2)["verdict", "explores"].tolist() == [True, True]
