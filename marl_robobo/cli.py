@@ -88,7 +88,7 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
 @click.option("--seeds", "n_seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1, when no --seed is given.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True)
 @click.option("--epochs", type=click.IntRange(1), help="Cut every stage to this many epochs.")
-@click.option("--steps", type=click.IntRange(1), help="Cut every epoch to this many steps.")
+@click.option("--steps", type=click.IntRange(1), help="Cut every epoch (and refinement rollout) to this many steps.")
 @click.option("--fresh", is_flag=True, help="Start again instead of resuming an interrupted run.")
 @click.option("--evaluate/--no-evaluate", default=True, show_default=True, help="Evaluate the greedy policy afterwards.")
 def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
@@ -109,7 +109,10 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         run_dir = out / training.run_dir_name(spec, seed)
         metrics = training.train(spec, seed, run_dir, resume=not fresh)
         last = metrics.iloc[-1]
-        click.echo(f"{run_dir}: {len(metrics)} epochs, last cumulative reward {last.cumulative_reward:.1f}")
+        if "restart" in metrics:
+            click.echo(f"{run_dir}: {metrics.restart.nunique()} restarts of {spec.total_epochs} epochs, then refined")
+        else:
+            click.echo(f"{run_dir}: {len(metrics)} epochs, last cumulative reward {last.cumulative_reward:.1f}")
         runs.append((seed, run_dir))
         if "role" in metrics and metrics.learning.any() and metrics.role.nunique() > 1:
             click.echo(_cotraining_curves(metrics).to_string())

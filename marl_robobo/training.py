@@ -8,7 +8,9 @@ would: every epoch's random streams are made from the run's seed and the epoch's
 
 A run directory holds ``config.json`` (protocol, seed, overrides), ``metrics.csv`` (one row per
 epoch, and per agent in predator-prey), the latest tables (``q_table.json``, or one
-``q_table_<agent>.json`` per learning robot in predator-prey) and ``checkpoint.json``.
+``q_table_<agent>.json`` per learning robot in predator-prey) and ``checkpoint.json``. A
+protocol with an active ``[refine]`` table (see :mod:`marl_robobo.refine`) trains each restart
+into ``restart<k>/`` and writes the refined table, every restart's metrics and ``refine.csv``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
 from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
 from marl_robobo.learning.schedules import make_schedule
 from marl_robobo.multi import run_chase_epoch
+from marl_robobo.refine import PolicyScorer, RefineSpec, refine
 from marl_robobo.sim.scenario import ScenarioError, builtin_dir, parse_record, read_toml
 from marl_robobo.tasks.metrics import EpochMetrics
 
@@ -93,6 +96,7 @@ class Protocol:
     env: dict = field(default_factory=dict)  # options for the task's environment
     evaluation: EvaluationSpec = EvaluationSpec()
     cotraining: CoTrainingSpec = CoTrainingSpec()
+    refine: RefineSpec = RefineSpec()
     source: str = field(default="<memory>", compare=False)
 
     @property
@@ -100,11 +104,13 @@ class Protocol:
         return sum(s.epochs for s in self.stages)
 
     def scaled(self, epochs: int | None = None, steps: int | None = None) -> "Protocol":
-        """The same protocol with every stage cut to ``epochs`` epochs of ``steps`` steps."""
+        """The same protocol with every stage cut to ``epochs`` epochs of ``steps`` steps (and
+        the refinement's rollouts to ``steps`` steps)."""
         stages = tuple(
             dataclasses.replace(s, epochs=epochs or s.epochs, steps=steps or s.steps) for s in self.stages
         )
-        return dataclasses.replace(self, stages=stages)
+        refine = dataclasses.replace(self.refine, steps=steps or self.refine.steps)
+        return dataclasses.replace(self, stages=stages, refine=refine)
 
 
 def builtin_protocols() -> list[str]:
@@ -126,6 +132,8 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
     protocol = dataclasses.replace(parse_record(Protocol, read_toml(text, source), source), source=source)
     if not protocol.stages:
         raise ScenarioError(source, "stages", "at least one stage")
+    if protocol.refine.active and protocol.task == "predator_prey":
+        raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
     return protocol
 
 
@@ -240,22 +248,18 @@ def train(
     """
     from tqdm import tqdm
 
+    if protocol.refine.active:
+        return _train_refined(protocol, seed, out_dir, resume, progress, stop_after)
     run = RunDirectory(out_dir)
     config = {"protocol": _jsonable(dataclasses.asdict(protocol)), "seed": seed}
     rows: list[dict] = []
     tables: dict[str, QTable] = {}
     done = 0
-    if resume and run.checkpoint.exists():
-        saved = json.loads(run.config.read_text())
-        if saved != config:
-            raise ValueError(f"{run.path} holds a run of another configuration; use another directory or resume=False")
-        checkpoint = json.loads(run.checkpoint.read_text())
+    checkpoint = _open_run(run, config, resume)
+    if checkpoint is not None:
         done = checkpoint["completed_epochs"]
         rows = pd.read_csv(run.metrics).to_dict("records") if done else []
         tables = load_tables(run.path)
-    else:
-        run.path.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(run.config, config)
 
     epochs = [(i, stage, k) for i, stage in enumerate(protocol.stages) for k in range(stage.epochs)]
     bar = tqdm(total=sum(stage.steps for _, stage, _ in epochs), initial=sum(stage.steps for _, stage, _ in epochs[:done]),
@@ -292,6 +296,57 @@ def train(
         bar.update(stage.steps)
     bar.close()
     return pd.DataFrame(rows)
+
+
+def _open_run(run: RunDirectory, config: dict, resume: bool) -> dict | None:
+    """The checkpoint of a resumable run of this configuration in ``run``; or, starting
+    afresh, None, with the directory made and the configuration written."""
+    if resume and run.checkpoint.exists():
+        if json.loads(run.config.read_text()) != config:
+            raise ValueError(f"{run.path} holds a run of another configuration; use another directory or resume=False")
+        return json.loads(run.checkpoint.read_text())
+    run.path.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(run.config, config)
+    return None
+
+
+def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
+    """Every restart's Q-learning run, then rollout refinement (see :mod:`marl_robobo.refine`);
+    returns every restart's per-epoch metrics, ``restart`` naming the restart."""
+    from tqdm import tqdm
+
+    run = RunDirectory(out_dir)
+    checkpoint = _open_run(run, {"protocol": _jsonable(dataclasses.asdict(protocol)), "seed": seed}, resume)
+    if checkpoint is not None and checkpoint.get("refined"):
+        return pd.read_csv(run.metrics)
+    spec, plain = protocol.refine, dataclasses.replace(protocol, refine=RefineSpec())
+    frames, tables = [], []
+    for k in range(spec.restarts):
+        left = None if stop_after is None else stop_after - k * protocol.total_epochs
+        if left is not None and left <= 0:
+            break
+        restart_dir = run.path / f"restart{k}"
+        metrics = train(plain, seed if k == 0 else epoch_seed(seed, k, 90), restart_dir, resume, progress, left)
+        frames.append(metrics.assign(seed=seed, restart=k))
+        if len(metrics) < protocol.total_epochs:
+            break
+        tables.append(load_tables(restart_dir)[SINGLE])
+    metrics = pd.concat(frames, ignore_index=True)
+    write_text_atomic(run.metrics, metrics.to_csv(index=False))
+    if len(tables) < spec.restarts:  # interrupted: resuming goes on from here
+        return metrics
+    scenarios = list(dict.fromkeys(stage.scenario for stage in protocol.stages))
+    scorer = PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
+                          [epoch_seed(seed, j, 91) for j in range(spec.starts)], spec.steps, spec.crash_cost)  # fmt: skip
+    bar = tqdm(total=spec.restarts + spec.rounds * len(tables[0].states), desc=f"{protocol.name} seed {seed} refining",
+               unit="comparison", disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+    table, comparisons = refine(tables, scorer, spec.rounds, bar)
+    bar.close()
+    table.metadata.update(protocol=protocol.name, seed=seed, epochs=protocol.total_epochs, env=dict(protocol.env))
+    table.save(run.table)
+    write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
+    write_json_atomic(run.checkpoint, {"completed_epochs": protocol.total_epochs, "agents": [SINGLE], "refined": True})
+    return metrics
 
 
 def _jsonable(value):

@@ -1,0 +1,104 @@
+"""Rollout refinement: choosing a greedy policy by running it whole, after Q-learning.
+
+The paper's 7 obstacle states alias situations that need different actions, and a one-step
+value cannot tell an action that is fine once from one that fails when it is repeated every
+time the state comes back: Q-learning over them often ends with a greedy policy that shuttles
+in front of a wall, or that is caught in a loop of contacts from some start poses. A rollout of
+the whole greedy policy sees both. A protocol's ``[refine]`` table turns this on:
+
+1. ``restarts`` Q-learning runs of the protocol's stages (restart 0 with the run's own seed),
+   each an ordinary resumable run in ``restart<k>/`` of the run directory;
+2. every restart's greedy policy is scored, and the best one goes on;
+3. ``rounds`` of coordinate ascent: for each state in turn, the six policies that differ from
+   the current one only in that state are scored, and the state takes the best action (it keeps
+   its action unless another scores strictly more). It stops early when a round changes nothing.
+
+A policy's score is what the task measures: the share of the free cells it covers, minus
+``crash_cost`` per crash, averaged over ``starts`` episodes of ``steps`` steps on each of the
+stages' maps, from the same start poses for every policy. The refined table's row for each
+state holds the six scores of the last time that state was compared, so its greedy policy is
+the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
+reach scores the same for all six; it keeps its action, a float step above the others.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from marl_robobo.learning import QTable
+
+
+@dataclass(frozen=True)
+class RefineSpec:
+    restarts: int = field(default=1, metadata={"min": 1, "strict": False})
+    rounds: int = field(default=0, metadata={"min": 0, "strict": False})
+    starts: int = field(default=4, metadata={"min": 0, "strict": True})
+    steps: int = field(default=500, metadata={"min": 0, "strict": True})
+    crash_cost: float = field(default=0.05, metadata={"min": 0, "strict": False})
+
+    @property
+    def active(self) -> bool:
+        return self.restarts > 1 or self.rounds > 0
+
+
+class PolicyScorer:
+    """Scores deterministic policies (one action index per state) on fixed start poses."""
+
+    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float):
+        self.envs, self.start_seeds, self.steps, self.crash_cost = envs, start_seeds, steps, crash_cost
+        self.scores: dict[tuple[int, ...], float] = {}
+
+    def __call__(self, policy) -> float:
+        key = tuple(int(a) for a in policy)
+        if key not in self.scores:
+            self.scores[key] = float(np.mean([self._episode(env, s, key) for env in self.envs for s in self.start_seeds]))
+        return self.scores[key]
+
+    def _episode(self, env, seed: int, policy: tuple[int, ...]) -> float:
+        state, _ = env.reset(seed=seed)
+        crashes = 0
+        for _ in range(self.steps):
+            state, _, terminated, truncated, info = env.step(policy[state])
+            crashes += bool(info["crash"])
+            if terminated or truncated:
+                break
+        return env.coverage.share - self.crash_cost * crashes
+
+
+def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, bar=None) -> tuple[QTable, pd.DataFrame]:
+    """The best restart's greedy policy, improved by coordinate ascent (see the module's
+    docstring); returns the refined table and one row per scored policy."""
+    rows = []
+    restart_scores = []
+    for k, table in enumerate(tables):
+        restart_scores.append(scorer(table.values.argmax(axis=1)))
+        rows.append({"phase": "restart", "restart": k, "round": -1, "state": "", "action": "", "score": restart_scores[-1]})
+        if bar is not None:
+            bar.update()
+    best = int(np.argmax(restart_scores))
+    base = tables[best]
+    policy = base.values.argmax(axis=1)
+    values = base.values.copy()
+    n_states, n_actions = values.shape
+    for round_ in range(rounds):
+        changed = False
+        for s in range(n_states):
+            scores = np.array([scorer(np.where(np.arange(n_states) == s, a, policy)) for a in range(n_actions)])
+            keep = int(policy[s])
+            if scores.max() > scores[keep]:
+                policy[s], changed = int(scores.argmax()), True
+            values[s] = scores
+            if np.count_nonzero(scores == scores[policy[s]]) > 1:  # a tie keeps its action
+                values[s, policy[s]] = np.nextafter(scores[policy[s]], np.inf)
+            rows += [{"phase": "round", "restart": best, "round": round_, "state": base.states[s], "action": base.actions[a],
+                      "score": float(scores[a])} for a in range(n_actions)]  # fmt: skip
+            if bar is not None:
+                bar.update()
+        if not changed:
+            break
+    refined = QTable(base.task, base.states, base.actions, values, dict(base.hyperparameters), dict(base.metadata))
+    refined.metadata["refined"] = {"from_restart": best, "score": scorer(policy), "restart_scores": restart_scores}
+    return refined, pd.DataFrame(rows)

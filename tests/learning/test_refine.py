@@ -1,0 +1,84 @@
+"""Rollout refinement of a greedy policy, on the real simulator."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
+from marl_robobo.learning import QTable
+from marl_robobo.refine import PolicyScorer, refine
+from marl_robobo.sim import ScenarioError
+from marl_robobo.tasks.actions import MOVE_ACTIONS
+from marl_robobo.tasks.single import OA_STATES
+from marl_robobo.training import load_protocol, train
+
+ACTIONS = [a.name for a in MOVE_ACTIONS]
+EXPLORE_ENV = load_protocol("obstacle_avoidance_explore").env
+
+
+def table_of(policy: list[str]) -> QTable:
+    """A table whose greedy policy is ``policy`` (an action name per state, in OA_STATES order)."""
+    values = np.zeros((len(OA_STATES), len(ACTIONS)))
+    values[np.arange(len(OA_STATES)), [ACTIONS.index(a) for a in policy]] = 1.0
+    return QTable("obstacle_avoidance", OA_STATES, ACTIONS, values)
+
+
+AVOIDING = ["back_left", "up_right", "up_left", "forwards", "forwards", "forwards", "forwards"]
+REVERSING = AVOIDING[:-1] + ["backwards"]  # backs slowly through free space
+
+
+def scorer(starts: int = 2, steps: int = 150) -> PolicyScorer:
+    envs = [ObstacleAvoidanceEnv("oa_walls", max_steps=steps, **EXPLORE_ENV)]
+    return PolicyScorer(envs, list(range(starts)), steps, crash_cost=0.05)
+
+
+def test_refinement_drives_forwards_through_free_space():
+    score = scorer()
+    refined, rows = refine([table_of(REVERSING)], score, rounds=1)
+    greedy = refined.greedy_policy()
+    assert greedy["nothing"] == "forwards"
+    assert refined.metadata["refined"]["score"] > score(table_of(REVERSING).values.argmax(axis=1))
+    # every state's row holds the scores of its six one-state variants, the best one unique
+    assert len(rows[rows.phase == "round"]) == len(OA_STATES) * len(ACTIONS)
+    for row in refined.values:
+        assert np.count_nonzero(row == row.max()) == 1
+
+
+def test_the_best_restart_goes_on_unchanged_without_rounds():
+    refined, rows = refine([table_of(REVERSING), table_of(AVOIDING)], scorer(), rounds=0)
+    assert refined.metadata["refined"]["from_restart"] == 1
+    assert np.array_equal(refined.values, table_of(AVOIDING).values)
+    assert list(rows.phase) == ["restart", "restart"]
+
+
+def tiny_refined():
+    protocol = load_protocol("obstacle_avoidance_refined").scaled(epochs=1, steps=30)
+    return dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, restarts=2, rounds=1, starts=1))
+
+
+def test_a_refined_run_resumes_as_an_uninterrupted_one(tmp_path):
+    whole = train(tiny_refined(), seed=4, out_dir=tmp_path / "whole", progress=False)
+    assert sorted(whole.restart.unique()) == [0, 1] and set(whole.seed) == {4}
+    cut = train(tiny_refined(), seed=4, out_dir=tmp_path / "cut", progress=False, stop_after=4)  # inside restart 1
+    assert len(cut) == 4 and not (tmp_path / "cut" / "q_table.json").exists()
+    resumed = train(tiny_refined(), seed=4, out_dir=tmp_path / "cut", progress=False)
+    pd.testing.assert_frame_equal(whole, resumed)
+    a, b = (QTable.load(tmp_path / d / "q_table.json") for d in ("whole", "cut"))
+    assert np.array_equal(a.values, b.values) and a.metadata["refined"] == b.metadata["refined"]
+    assert (tmp_path / "whole" / "refine.csv").read_text() == (tmp_path / "cut" / "refine.csv").read_text()
+    assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text())["refined"]
+    # restart 0 is the plain protocol's run with the same seed
+    plain = dataclasses.replace(tiny_refined(), refine=dataclasses.replace(tiny_refined().refine, restarts=1, rounds=0))
+    alone = train(plain, seed=4, out_dir=tmp_path / "plain", progress=False)
+    pd.testing.assert_frame_equal(alone, whole[whole.restart == 0].drop(columns="restart"))
+
+
+def test_refinement_is_refused_for_predator_prey(tmp_path):
+    path = tmp_path / "chase.toml"
+    path.write_text('name = "x"\ntask = "predator_prey"\n[[stages]]\nscenario = "predator_prey"\nepochs = 1\nsteps = 5\n'
+                    "[refine]\nrestarts = 2\n")  # fmt: skip
+    with pytest.raises(ScenarioError, match="refine"):
+        load_protocol(path)
