@@ -13,8 +13,9 @@ the whole greedy policy sees both. A protocol's ``[refine]`` table turns this on
    the current one only in that state are scored, and the state takes the best action (it keeps
    its action unless another scores strictly more). It stops early when a round changes nothing.
 
-A policy's score is what the task measures: the share of the free cells it covers, minus
-``crash_cost`` per crash, averaged over ``starts`` episodes of ``steps`` steps on each of the
+A policy's score is what the task measures: the share of the free cells it covers, as a
+multiple of what a random walk covers on the same map from the same start, minus
+``crash_cost`` per crash; averaged over ``starts`` episodes of ``steps`` steps on each of the
 stages' maps, from the same start poses for every policy. The refined table's row for each
 state holds the six scores of the last time that state was compared, so its greedy policy is
 the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
@@ -37,7 +38,7 @@ class RefineSpec:
     rounds: int = field(default=0, metadata={"min": 0, "strict": False})
     starts: int = field(default=4, metadata={"min": 0, "strict": True})
     steps: int = field(default=500, metadata={"min": 0, "strict": True})
-    crash_cost: float = field(default=0.05, metadata={"min": 0, "strict": False})
+    crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})  # in random walks' coverage
 
     @property
     def active(self) -> bool:
@@ -50,22 +51,28 @@ class PolicyScorer:
     def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float):
         self.envs, self.start_seeds, self.steps, self.crash_cost = envs, start_seeds, steps, crash_cost
         self.scores: dict[tuple[int, ...], float] = {}
+        # what a random walk covers on each map from the same starts: the unit of coverage
+        self.random_cover = [np.mean([self._episode(env, s, None)[0] for s in start_seeds]) for env in envs]
 
     def __call__(self, policy) -> float:
         key = tuple(int(a) for a in policy)
         if key not in self.scores:
-            self.scores[key] = float(np.mean([self._episode(env, s, key) for env in self.envs for s in self.start_seeds]))
+            episodes = [(unit, self._episode(env, s, key)) for env, unit in zip(self.envs, self.random_cover) for s in self.start_seeds]
+            self.scores[key] = float(np.mean([cover / unit - self.crash_cost * crashes for unit, (cover, crashes) in episodes]))
         return self.scores[key]
 
-    def _episode(self, env, seed: int, policy: tuple[int, ...]) -> float:
+    def _episode(self, env, seed: int, policy: tuple[int, ...] | None) -> tuple[float, int]:
+        """Coverage share and crashes of one episode; ``policy`` None acts at random."""
         state, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
         crashes = 0
         for _ in range(self.steps):
-            state, _, terminated, truncated, info = env.step(policy[state])
+            action = policy[state] if policy is not None else int(rng.integers(env.action_space.n))
+            state, _, terminated, truncated, info = env.step(action)
             crashes += bool(info["crash"])
             if terminated or truncated:
                 break
-        return env.coverage.share - self.crash_cost * crashes
+        return env.coverage.share, crashes
 
 
 def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, bar=None) -> tuple[QTable, pd.DataFrame]:

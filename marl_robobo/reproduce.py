@@ -22,9 +22,13 @@ from marl_robobo.training import load_protocol, run_dir_name, train
 
 #: The paper's protocol of each task first, then the variants drawn beside it.
 PROTOCOLS: dict[str, tuple[str, ...]] = {
-    "obstacle_avoidance": ("obstacle_avoidance", "obstacle_avoidance_explore"),
+    "obstacle_avoidance": ("obstacle_avoidance", "obstacle_avoidance_explore", "obstacle_avoidance_refined"),
     "foraging": ("foraging", "foraging_eat"),
     "predator_prey": ("predator_prey", "predator_prey_capture", "predator_prey_cotrain"),
+}
+#: The variant that learns each task best, whose trained agent the GIFs show.
+SHOWN: dict[str, str] = {
+    "obstacle_avoidance": "obstacle_avoidance_refined", "foraging": "foraging_eat", "predator_prey": "predator_prey_capture",
 }
 
 #: What the paper reports, per task (see the reference notes on the tasks).
@@ -163,7 +167,7 @@ def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
     shown = {"obstacle_avoidance": "oa_maze", "foraging": "foraging", "predator_prey": "predator_prey"}
     gifs = {}
     for task in tasks:
-        protocol = load_protocol(PROTOCOLS[task][1])  # the variant, which learns the task best
+        protocol = load_protocol(SHOWN[task])
         seed, run_dir = runs[protocol.name][0]
         tables = load_tables(run_dir)
         if task == "predator_prey":

@@ -239,12 +239,14 @@ def train(
     resume: bool = True,
     progress: bool = True,
     stop_after: int | None = None,
+    label: str | None = None,
 ) -> pd.DataFrame:
     """Run a protocol for one seed into ``out_dir``; returns the per-epoch metrics.
 
     With ``resume`` and a checkpoint of the same configuration in ``out_dir``, the completed
     epochs are kept and training goes on from the next one. ``stop_after`` ends the run after
-    that many epochs in all (as an interruption would), leaving it resumable.
+    that many epochs in all (as an interruption would), leaving it resumable. ``label`` names
+    the progress bar.
     """
     from tqdm import tqdm
 
@@ -263,7 +265,7 @@ def train(
 
     epochs = [(i, stage, k) for i, stage in enumerate(protocol.stages) for k in range(stage.epochs)]
     bar = tqdm(total=sum(stage.steps for _, stage, _ in epochs), initial=sum(stage.steps for _, stage, _ in epochs[:done]),
-               desc=f"{protocol.name} seed {seed}", unit="step", disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+               desc=label or f"{protocol.name} seed {seed}", unit="step", disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
     learners = None
     env, env_stage = None, None
     for epoch, (stage_index, stage, stage_epoch) in enumerate(epochs):
@@ -326,7 +328,8 @@ def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progres
         if left is not None and left <= 0:
             break
         restart_dir = run.path / f"restart{k}"
-        metrics = train(plain, seed if k == 0 else epoch_seed(seed, k, 90), restart_dir, resume, progress, left)
+        restart_seed = seed if k == 0 else epoch_seed(seed, k, 90)
+        metrics = train(plain, restart_seed, restart_dir, resume, progress, left, f"{protocol.name} seed {seed} restart {k}")
         frames.append(metrics.assign(seed=seed, restart=k))
         if len(metrics) < protocol.total_epochs:
             break

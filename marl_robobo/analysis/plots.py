@@ -15,13 +15,18 @@ from matplotlib.ticker import MaxNLocator
 
 
 def load_runs(folder: str | Path, protocol: str | None = None) -> pd.DataFrame:
-    """Every ``metrics.csv`` under ``folder`` (one run directory each), as one tidy table."""
-    paths = sorted(Path(folder).glob("**/metrics.csv"))
+    """Every ``metrics.csv`` under ``folder`` (one run directory each), as one tidy table. A
+    refined run's metrics already hold its restarts', so its ``restart<k>/`` folders are skipped."""
+    paths = [p for p in sorted(Path(folder).glob("**/metrics.csv")) if not _restart_of_a_run(p.parent)]
     frames = [pd.read_csv(p) for p in paths]
     if not frames:
         raise FileNotFoundError(f"no metrics.csv under {folder}")
     table = pd.concat(frames, ignore_index=True)
     return table if protocol is None else table[table.protocol == protocol].reset_index(drop=True)
+
+
+def _restart_of_a_run(folder: Path) -> bool:
+    return folder.name.startswith("restart") and (folder.parent / "metrics.csv").exists()
 
 
 def learning_curve(ax, table: pd.DataFrame, metric: str, x: str = "epoch", label: str | None = None, colour=None):

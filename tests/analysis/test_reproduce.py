@@ -40,6 +40,7 @@ def test_metric_tables_are_tidy(results):
     for task, protocols in PROTOCOLS.items():
         table = pd.read_csv(results / f"metrics_{task}.csv")
         keys = ["protocol", "seed", "epoch"] + (["agent"] if task == "predator_prey" else [])
+        keys += ["restart"] if "restart" in table else []  # a refined run's Q-learning restarts
         assert not table.duplicated(keys).any()
         assert set(table.protocol) == set(protocols) and set(table.seed) == {0, 1}
         assert (results / f"evaluation_{task}.csv").stat().st_size > 0

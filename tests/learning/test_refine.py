@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from marl_robobo.analysis import load_runs
 from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable
 from marl_robobo.refine import PolicyScorer, refine
@@ -32,7 +33,7 @@ REVERSING = AVOIDING[:-1] + ["backwards"]  # backs slowly through free space
 
 def scorer(starts: int = 2, steps: int = 150) -> PolicyScorer:
     envs = [ObstacleAvoidanceEnv("oa_walls", max_steps=steps, **EXPLORE_ENV)]
-    return PolicyScorer(envs, list(range(starts)), steps, crash_cost=0.05)
+    return PolicyScorer(envs, list(range(starts)), steps, crash_cost=0.5)
 
 
 def test_refinement_drives_forwards_through_free_space():
@@ -70,6 +71,7 @@ def test_a_refined_run_resumes_as_an_uninterrupted_one(tmp_path):
     assert np.array_equal(a.values, b.values) and a.metadata["refined"] == b.metadata["refined"]
     assert (tmp_path / "whole" / "refine.csv").read_text() == (tmp_path / "cut" / "refine.csv").read_text()
     assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text())["refined"]
+    assert len(load_runs(tmp_path / "whole")) == len(whole)  # the restarts' own metrics are not counted twice
     # restart 0 is the plain protocol's run with the same seed
     plain = dataclasses.replace(tiny_refined(), refine=dataclasses.replace(tiny_refined().refine, restarts=1, rounds=0))
     alone = train(plain, seed=4, out_dir=tmp_path / "plain", progress=False)
