@@ -51,8 +51,10 @@ class PolicyScorer:
     def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float):
         self.envs, self.start_seeds, self.steps, self.crash_cost = envs, start_seeds, steps, crash_cost
         self.scores: dict[tuple[int, ...], float] = {}
-        # what a random walk covers on each map from the same starts: the unit of coverage
-        self.random_cover = [np.mean([self._episode(env, s, None)[0] for s in start_seeds]) for env in envs]
+        # what a random walk covers on each map from the same starts (at least one cell): the unit of coverage
+        self.random_cover = [
+            max(np.mean([self._episode(env, s, None)[0] for s in start_seeds]), 1 / env.coverage.free.sum()) for env in envs
+        ]
 
     def __call__(self, policy) -> float:
         key = tuple(int(a) for a in policy)

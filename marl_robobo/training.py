@@ -334,6 +334,8 @@ def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progres
         if len(metrics) < protocol.total_epochs:
             break
         tables.append(load_tables(restart_dir)[SINGLE])
+    if not frames:
+        return pd.DataFrame()
     metrics = pd.concat(frames, ignore_index=True)
     write_text_atomic(run.metrics, metrics.to_csv(index=False))
     if len(tables) < spec.restarts:  # interrupted: resuming goes on from here
