@@ -8,10 +8,17 @@ the whole greedy policy sees both. A protocol's ``[refine]`` table turns this on
 
 1. ``restarts`` Q-learning runs of the protocol's stages (restart 0 with the run's own seed),
    each an ordinary resumable run in ``restart<k>/`` of the run directory;
-2. every restart's greedy policy is scored, and the best one goes on;
-3. ``rounds`` of coordinate ascent: for each state in turn, the six policies that differ from
-   the current one only in that state are scored, and the state takes the best action (it keeps
-   its action unless another scores strictly more). It stops early when a round changes nothing.
+2. every restart's greedy policy is scored, and the best one is improved by ``rounds`` of
+   coordinate ascent: for each state in turn, the six policies that differ from the current
+   one only in that state are scored, and the state takes the best action (it keeps its
+   action unless another scores strictly more). A climb stops early when a round changes
+   nothing;
+3. if the improved policy scores under ``target`` (by default 1: no more than a random walk
+   covers, net of crashes), the next-best restart climbs too, and so on until one reaches it
+   or none is left; the best improved policy is kept. A safe shuttler is a local optimum that
+   the climb seldom leaves, while a restart that crashes often can be a few actions from a
+   good policy. Climbing from every restart regardless picks, among more candidates, the one
+   luckiest on the scoring start poses, which is less safe on others.
 
 A policy's score is what the task measures: the share of the free cells it covers, as a
 multiple of what a random walk covers on the same map from the same start, minus
@@ -39,6 +46,7 @@ class RefineSpec:
     starts: int = field(default=4, metadata={"min": 0, "strict": True})
     steps: int = field(default=500, metadata={"min": 0, "strict": True})
     crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})  # in random walks' coverage
+    target: float = 1.0  # a climb scoring less sends the next-best restart climbing
 
     @property
     def active(self) -> bool:
@@ -77,18 +85,31 @@ class PolicyScorer:
         return env.coverage.share, crashes
 
 
-def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, bar=None) -> tuple[QTable, pd.DataFrame]:
-    """The best restart's greedy policy, improved by coordinate ascent (see the module's
+def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None) -> tuple[QTable, pd.DataFrame]:
+    """The restarts' greedy policies, improved by coordinate ascent from the best-scoring one
+    down until one reaches ``target``, and the best of the improved ones (see the module's
     docstring); returns the refined table and one row per scored policy."""
-    rows = []
-    restart_scores = []
+    rows, restart_scores = [], []
     for k, table in enumerate(tables):
         restart_scores.append(scorer(table.values.argmax(axis=1)))
         rows.append({"phase": "restart", "restart": k, "round": -1, "state": "", "action": "", "score": restart_scores[-1]})
+    climbs: dict[int, tuple[float, QTable]] = {}
+    for k in np.argsort(restart_scores, kind="stable")[::-1]:
+        climbed = _ascend(tables[k], int(k), scorer, rounds, rows)
+        climbs[int(k)] = (scorer(climbed.values.argmax(axis=1)), climbed)
         if bar is not None:
             bar.update()
-    best = int(np.argmax(restart_scores))
-    base = tables[best]
+        if climbs[int(k)][0] >= target:
+            break
+    best = max(climbs, key=lambda k: (climbs[k][0], -k))
+    score, refined = climbs[best]
+    refined.metadata["refined"] = {"from_restart": best, "score": score, "restart_scores": restart_scores,
+                                   "refined_scores": {str(k): climbs[k][0] for k in sorted(climbs)}}  # fmt: skip
+    return refined, pd.DataFrame(rows)
+
+
+def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list) -> QTable:
+    """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores."""
     policy = base.values.argmax(axis=1)
     values = base.values.copy()
     n_states, n_actions = values.shape
@@ -102,12 +123,8 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, bar=None) ->
             values[s] = scores
             if np.count_nonzero(scores == scores[policy[s]]) > 1:  # a tie keeps its action
                 values[s, policy[s]] = np.nextafter(scores[policy[s]], np.inf)
-            rows += [{"phase": "round", "restart": best, "round": round_, "state": base.states[s], "action": base.actions[a],
+            rows += [{"phase": "round", "restart": restart, "round": round_, "state": base.states[s], "action": base.actions[a],
                       "score": float(scores[a])} for a in range(n_actions)]  # fmt: skip
-            if bar is not None:
-                bar.update()
         if not changed:
             break
-    refined = QTable(base.task, base.states, base.actions, values, dict(base.hyperparameters), dict(base.metadata))
-    refined.metadata["refined"] = {"from_restart": best, "score": scorer(policy), "restart_scores": restart_scores}
-    return refined, pd.DataFrame(rows)
+    return QTable(base.task, base.states, base.actions, values, dict(base.hyperparameters), dict(base.metadata))

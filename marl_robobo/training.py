@@ -343,9 +343,9 @@ def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progres
     scenarios = list(dict.fromkeys(stage.scenario for stage in protocol.stages))
     scorer = PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
                           [epoch_seed(seed, j, 91) for j in range(spec.starts)], spec.steps, spec.crash_cost)  # fmt: skip
-    bar = tqdm(total=spec.restarts + spec.rounds * len(tables[0].states), desc=f"{protocol.name} seed {seed} refining",
-               unit="comparison", disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
-    table, comparisons = refine(tables, scorer, spec.rounds, bar)
+    bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
+               file=sys.stderr, leave=False)  # fmt: skip
+    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar)
     bar.close()
     table.metadata.update(protocol=protocol.name, seed=seed, epochs=protocol.total_epochs, env=dict(protocol.env))
     table.save(run.table)

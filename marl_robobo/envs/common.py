@@ -29,12 +29,12 @@ def max_reading(scenario: Scenario) -> float:
     return ir.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
 
 
-def ir_states(scenario: Scenario, threshold: float | None) -> IRStates:
+def ir_states(scenario: Scenario, threshold: float | None, priority: str = "front") -> IRStates:
     """IR state settings; the default threshold suits the scenario's IR response model."""
     if scenario.ir.response == "hardware":
         curve = hardware_curve()
-        return IRStates(threshold=150.0 if threshold is None else threshold, near_max=0.9 * curve.peak)
-    return IRStates() if threshold is None else IRStates(threshold=threshold)
+        return IRStates(threshold=150.0 if threshold is None else threshold, near_max=0.9 * curve.peak, priority=priority)
+    return IRStates(priority=priority) if threshold is None else IRStates(threshold=threshold, priority=priority)
 
 
 def feature_space_high(scenario: Scenario, with_blob: bool) -> np.ndarray:

@@ -164,7 +164,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     simulated 3-ray response). Front is FrontC, left FrontL and FrontLL, right FrontR and
     FrontRR, back-left BackL, back-right BackR, and BackC counts as both back sensors. Front
     wins, then the side with the stronger reading (both sides at once count as front), then
-    both back sensors, back-left, back-right.
+    both back sensors, back-left, back-right. With ``ir_priority="stronger"`` the back states
+    win instead whenever a back sensor reads higher than every front one.
 
     ``features``: ``Box(0, max_reading, (8,), float32)``, the eight IR readings in the order
     BackL, BackR, FrontL, FrontR, FrontC, FrontRR, BackC, FrontLL.
@@ -191,7 +192,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
 
     ## Arguments
     ``scenario`` (name or path, default ``"oa_walls"``), ``observation`` (``"discrete"`` or
-    ``"features"``), ``max_steps``, ``ir_threshold``, ``progress_reward``,
+    ``"features"``), ``max_steps``, ``ir_threshold``, ``ir_priority`` (``"front"`` or
+    ``"stronger"``), ``progress_reward``,
     ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
     ``reverse_speed`` (the wheel command of ``backwards``, 60), ``render_mode`` (``"rgb_array"``).
     """
@@ -202,6 +204,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         observation: str = "discrete",
         max_steps: int = 1000,
         ir_threshold: float | None = None,
+        ir_priority: str = "front",
         progress_reward: float = 0.0,
         collision_reward: float = 0.0,
         coverage_reward: float = 0.0,
@@ -211,7 +214,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         task = ObstacleAvoidance(
-            ir=ir_states(sc, ir_threshold),
+            ir=ir_states(sc, ir_threshold, ir_priority),
             progress_reward=progress_reward,
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,

@@ -7,9 +7,12 @@ configurable through :class:`IRStates`:
 - front: FrontC; left: FrontL and FrontLL; right: FrontR and FrontRR; back-left: BackL;
   back-right: BackR; BackC alone counts as both back sensors.
 - a sensor "detects" when its reading exceeds ``threshold``.
-- priority: front, then the side whose strongest reading is higher, then both back sensors,
-  back-left, back-right. Both side groups firing at once also counts as front: the robot is
-  in a corridor or a corner and should not turn either way.
+- priority (``priority="front"``): front, then the side whose strongest reading is higher,
+  then both back sensors, back-left, back-right. Both side groups firing at once also counts
+  as front: the robot is in a corridor or a corner and should not turn either way. With
+  ``priority="stronger"`` the back states come first when a back sensor reads higher than
+  every front one: a robot wedged between an obstacle ahead and a nearer one behind is told
+  about the nearer one, rather than reversing into it.
 
 For the camera, the largest blob of the target colour is "close" when it fills at least
 ``close_area`` of the frame, and "left" or "right" when its centroid lies in the outer
@@ -68,11 +71,15 @@ class IRStates:
     back_left: tuple[str, ...] = ("BackL",)
     back_right: tuple[str, ...] = ("BackR",)
     back_both: tuple[str, ...] = ("BackC",)
+    priority: str = "front"  # or "stronger": see the module docstring
     _groups: dict = field(init=False, repr=False, compare=False)
 
     GROUPS = ("front", "left", "right", "back_left", "back_right", "back_both")
+    PRIORITIES = ("front", "stronger")
 
     def __post_init__(self) -> None:
+        if self.priority not in self.PRIORITIES:
+            raise ValueError(f"IR state priority must be one of {list(self.PRIORITIES)}, got {self.priority!r}")
         object.__setattr__(self, "_groups", {k: _indices(getattr(self, k)) for k in self.GROUPS})
 
     def strongest_by_group(self, readings: np.ndarray) -> dict[str, float]:
@@ -100,11 +107,19 @@ class IRStates:
         if max(readings.tolist()) <= t:  # the usual case: nothing in range
             return Obstacle.NONE
         g = self.strongest_by_group(readings)
+        if self.priority == "stronger" and max(g["back_left"], g["back_right"], g["back_both"]) > max(
+            g["front"], g["left"], g["right"]
+        ):
+            return self._back(g, t)
         left, right = g["left"], g["right"]
         if g["front"] > t or (left > t and right > t):
             return Obstacle.FRONT
         if left > t or right > t:
             return Obstacle.LEFT if left >= right else Obstacle.RIGHT
+        return self._back(g, t)
+
+    @staticmethod
+    def _back(g: dict[str, float], t: float) -> Obstacle:
         back_left, back_right = g["back_left"] > t, g["back_right"] > t
         if g["back_both"] > t or (back_left and back_right):
             return Obstacle.BACK_BOTH

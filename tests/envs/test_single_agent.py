@@ -121,3 +121,10 @@ def test_reverse_speed_sets_the_backwards_action_only():
     assert table["backwards"] == (-30, -30) and table["back_left"] == (-20, -60) and table["forwards"] == (60, 60)
     with pytest.raises(ValueError, match="reverse speed"):
         ObstacleAvoidanceEnv(reverse_speed=0)
+
+
+def test_ir_priority_reaches_the_state_mapping():
+    assert ObstacleAvoidanceEnv(ir_priority="stronger").task.ir.priority == "stronger"
+    assert ObstacleAvoidanceEnv().task.ir.priority == "front"
+    with pytest.raises(ValueError, match="priority"):
+        ObstacleAvoidanceEnv(ir_priority="nearest")

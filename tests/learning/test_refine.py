@@ -55,6 +55,20 @@ def test_the_best_restart_goes_on_unchanged_without_rounds():
     assert list(rows.phase) == ["restart", "restart"]
 
 
+@pytest.mark.parametrize("target", [float("-inf"), float("inf")])
+def test_restarts_climb_from_the_best_until_one_reaches_the_target(target):
+    score = scorer()
+    tables = [table_of(REVERSING), table_of(AVOIDING)]  # AVOIDING scores higher before climbing
+    refined, rows = refine(tables, score, rounds=1, target=target)
+    info = refined.metadata["refined"]
+    climbed = list(dict.fromkeys(rows[rows.phase == "round"].restart))
+    assert climbed == ([1] if target < 0 else [1, 0])
+    assert info["score"] == max(info["refined_scores"].values()) == score(refined.values.argmax(axis=1))
+    assert info["from_restart"] == int(max(info["refined_scores"], key=info["refined_scores"].get))
+    for k, after in info["refined_scores"].items():
+        assert after >= info["restart_scores"][int(k)]
+
+
 def tiny_refined():
     protocol = load_protocol("obstacle_avoidance_refined").scaled(epochs=1, steps=30)
     return dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, restarts=2, rounds=1, starts=1))

@@ -49,6 +49,26 @@ def test_obstacles_on_both_sides_count_as_front(make_scenario):
     assert oa_state(make_scenario, box_at(30, 0.18) + box_at(-30, 0.18)) == "object_front"
 
 
+@pytest.mark.parametrize(
+    "priority, front, back, expected",
+    [
+        ("front", 0.2, 0.22, "object_front"),
+        ("stronger", 0.2, 0.22, "object_back_left_and_right"),  # the one behind is nearer
+        ("stronger", 0.18, 0.24, "object_front"),  # the one ahead is nearer
+    ],
+)
+def test_wedged_between_obstacles_ahead_and_behind(make_scenario, priority, front, back, expected):
+    world = World(make_scenario(box_at(0, front) + box_at(180, back)), seed=0)
+    world.reset()
+    task = ObstacleAvoidance(ir=IRStates(priority=priority))
+    assert task.states[task.state(world.ir().readings[0], None, {})] == expected
+
+
+def test_unknown_priority_is_refused():
+    with pytest.raises(ValueError, match="priority must be one of"):
+        IRStates(priority="nearest")
+
+
 def test_reward_tables_are_the_papers():
     assert dict(zip(OA_STATES, OA_REWARDS)) == {
         "object_front": -1, "object_left": -1, "object_right": -1, "object_back_left": -1,
