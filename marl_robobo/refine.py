@@ -3,8 +3,11 @@
 The paper's 7 obstacle states alias situations that need different actions, and a one-step
 value cannot tell an action that is fine once from one that fails when it is repeated every
 time the state comes back: Q-learning over them often ends with a greedy policy that shuttles
-in front of a wall, or that is caught in a loop of contacts from some start poses. A rollout of
-the whole greedy policy sees both. A protocol's ``[refine]`` table turns this on:
+in front of a wall, or that is caught in a loop of contacts from some start poses. In foraging,
+food close in front leaves the camera's view just before the robot touches it and becomes
+"object front", where backing off is right for a wall: many runs learn to hover in front of
+food instead of eating it. A rollout of the whole greedy policy sees all of these. A
+protocol's ``[refine]`` table turns this on:
 
 1. ``restarts`` Q-learning runs of the protocol's stages (restart 0 with the run's own seed),
    each an ordinary resumable run in ``restart<k>/`` of the run directory;
@@ -20,10 +23,11 @@ the whole greedy policy sees both. A protocol's ``[refine]`` table turns this on
    good policy. Climbing from every restart regardless picks, among more candidates, the one
    luckiest on the scoring start poses, which is less safe on others.
 
-A policy's score is what the task measures: the share of the free cells it covers, as a
-multiple of what a random walk covers on the same map from the same start, minus
-``crash_cost`` per crash; averaged over ``starts`` episodes of ``steps`` steps on each of the
-stages' maps, from the same start poses for every policy. The refined table's row for each
+A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
+it covers, for foraging, the food it eats per step; as a multiple of what a random walk
+reaches on the same map from the same start, minus ``crash_cost`` per crash; averaged over
+``starts`` episodes of ``steps`` steps on each of the stages' maps, from the same start poses
+(and food) for every policy. The refined table's row for each
 state holds the six scores of the last time that state was compared, so its greedy policy is
 the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
 reach scores the same for all six; it keeps its action, a float step above the others.)
@@ -54,35 +58,43 @@ class RefineSpec:
 
 
 class PolicyScorer:
-    """Scores deterministic policies (one action index per state) on fixed start poses."""
+    """Scores deterministic policies (one action index per state) on fixed start poses.
+
+    What an episode measures is the task's aim: in foraging, the food eaten per step (an
+    episode ends when all is eaten, so eating fast scores more); otherwise the share of the
+    free cells covered.
+    """
 
     def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float):
         self.envs, self.start_seeds, self.steps, self.crash_cost = envs, start_seeds, steps, crash_cost
         self.scores: dict[tuple[int, ...], float] = {}
-        # what a random walk covers on each map from the same starts (at least one cell): the unit of coverage
-        self.random_cover = [
-            max(np.mean([self._episode(env, s, None)[0] for s in start_seeds]), 1 / env.coverage.free.sum()) for env in envs
-        ]
+        # what a random walk reaches on each map from the same starts (at least one cell, or one
+        # item in the whole episode): the unit of the measure
+        self.random_unit = [max(np.mean([self._episode(env, s, None)[0] for s in start_seeds]), self._least(env)) for env in envs]
 
     def __call__(self, policy) -> float:
         key = tuple(int(a) for a in policy)
         if key not in self.scores:
-            episodes = [(unit, self._episode(env, s, key)) for env, unit in zip(self.envs, self.random_cover) for s in self.start_seeds]
-            self.scores[key] = float(np.mean([cover / unit - self.crash_cost * crashes for unit, (cover, crashes) in episodes]))
+            episodes = [(unit, self._episode(env, s, key)) for env, unit in zip(self.envs, self.random_unit) for s in self.start_seeds]
+            self.scores[key] = float(np.mean([measure / unit - self.crash_cost * crashes for unit, (measure, crashes) in episodes]))
         return self.scores[key]
 
+    def _least(self, env) -> float:
+        return 1 / self.steps if env.scenario.food.count else 1 / env.coverage.free.sum()
+
     def _episode(self, env, seed: int, policy: tuple[int, ...] | None) -> tuple[float, int]:
-        """Coverage share and crashes of one episode; ``policy`` None acts at random."""
+        """The measure and the crashes of one episode; ``policy`` None acts at random."""
         state, _ = env.reset(seed=seed)
         rng = np.random.default_rng(seed)
-        crashes = 0
-        for _ in range(self.steps):
+        crashes = eaten = steps = 0
+        for steps in range(1, self.steps + 1):
             action = policy[state] if policy is not None else int(rng.integers(env.action_space.n))
             state, _, terminated, truncated, info = env.step(action)
             crashes += bool(info["crash"])
+            eaten += info.get("food_eaten", 0)
             if terminated or truncated:
                 break
-        return env.coverage.share, crashes
+        return (eaten / steps if env.scenario.food.count else env.coverage.share), crashes
 
 
 def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None) -> tuple[QTable, pd.DataFrame]:

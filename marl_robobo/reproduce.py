@@ -23,12 +23,12 @@ from marl_robobo.training import load_protocol, run_dir_name, train
 #: The paper's protocol of each task first, then the variants drawn beside it.
 PROTOCOLS: dict[str, tuple[str, ...]] = {
     "obstacle_avoidance": ("obstacle_avoidance", "obstacle_avoidance_explore", "obstacle_avoidance_refined"),
-    "foraging": ("foraging", "foraging_eat"),
+    "foraging": ("foraging", "foraging_eat", "foraging_refined"),
     "predator_prey": ("predator_prey", "predator_prey_capture", "predator_prey_cotrain"),
 }
 #: The variant that learns each task best, whose trained agent the GIFs show.
 SHOWN: dict[str, str] = {
-    "obstacle_avoidance": "obstacle_avoidance_refined", "foraging": "foraging_eat", "predator_prey": "predator_prey_capture",
+    "obstacle_avoidance": "obstacle_avoidance_refined", "foraging": "foraging_refined", "predator_prey": "predator_prey_capture",
 }
 
 #: What the paper reports, per task (see the reference notes on the tasks).

@@ -20,10 +20,14 @@ ACTIONS = [a.name for a in MOVE_ACTIONS]
 EXPLORE_ENV = load_protocol("obstacle_avoidance_explore").env
 
 
+def indices(policy: list[str]) -> list[int]:
+    return [ACTIONS.index(a) for a in policy]
+
+
 def table_of(policy: list[str]) -> QTable:
     """A table whose greedy policy is ``policy`` (an action name per state, in OA_STATES order)."""
     values = np.zeros((len(OA_STATES), len(ACTIONS)))
-    values[np.arange(len(OA_STATES)), [ACTIONS.index(a) for a in policy]] = 1.0
+    values[np.arange(len(OA_STATES)), indices(policy)] = 1.0
     return QTable("obstacle_avoidance", OA_STATES, ACTIONS, values)
 
 
@@ -67,6 +71,16 @@ def test_restarts_climb_from_the_best_until_one_reaches_the_target(target):
     assert info["from_restart"] == int(max(info["refined_scores"], key=info["refined_scores"].get))
     for k, after in info["refined_scores"].items():
         assert after >= info["restart_scores"][int(k)]
+
+
+def test_foraging_policies_score_by_how_fast_they_eat():
+    from marl_robobo.envs.single_agent import ForagingEnv
+
+    score = PolicyScorer([ForagingEnv(max_steps=200, food_reward=100.0)], [0, 1], 200, crash_cost=0.5)
+    turn = ["up_left", "forwards", "up_right"]
+    seek = turn + turn + ["forwards", "up_right", "up_left", "up_left", "up_right", "up_left"]  # drives into food
+    hover = seek[:6] + ["back_left", "back_left", "back_right"] + seek[9:]  # backs off what the IRs see close
+    assert score(indices(seek)) > score(indices(hover)) > 1 > score(indices(["backwards"] * 12))
 
 
 def tiny_refined():
