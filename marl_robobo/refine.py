@@ -16,8 +16,8 @@ protocol's ``[refine]`` table turns this on:
    one only in that state are scored, and the state takes the best action (it keeps its
    action unless another scores strictly more). A climb stops early when a round changes
    nothing;
-3. if the improved policy scores under ``target`` (by default 1: no more than a random walk
-   covers, net of crashes), the next-best restart climbs too, and so on until one reaches it
+3. if the improved policy scores under ``target`` (by default 1: no better than a random walk,
+   net of crashes), the next-best restart climbs too, and so on until one reaches it
    or none is left; the best improved policy is kept. A safe shuttler is a local optimum that
    the climb seldom leaves, while a restart that crashes often can be a few actions from a
    good policy. Climbing from every restart regardless picks, among more candidates, the one
@@ -49,7 +49,7 @@ class RefineSpec:
     rounds: int = field(default=0, metadata={"min": 0, "strict": False})
     starts: int = field(default=4, metadata={"min": 0, "strict": True})
     steps: int = field(default=500, metadata={"min": 0, "strict": True})
-    crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})  # in random walks' coverage
+    crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})  # in units of a random walk's measure
     target: float = 1.0  # a climb scoring less sends the next-best restart climbing
 
     @property
@@ -106,12 +106,12 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
         restart_scores.append(scorer(table.values.argmax(axis=1)))
         rows.append({"phase": "restart", "restart": k, "round": -1, "state": "", "action": "", "score": restart_scores[-1]})
     climbs: dict[int, tuple[float, QTable]] = {}
-    for k in np.argsort(restart_scores, kind="stable")[::-1]:
-        climbed = _ascend(tables[k], int(k), scorer, rounds, rows)
-        climbs[int(k)] = (scorer(climbed.values.argmax(axis=1)), climbed)
+    for k in sorted(range(len(tables)), key=lambda k: -restart_scores[k]):
+        climbed = _ascend(tables[k], k, scorer, rounds, rows)
+        climbs[k] = (scorer(climbed.values.argmax(axis=1)), climbed)
         if bar is not None:
             bar.update()
-        if climbs[int(k)][0] >= target:
+        if climbs[k][0] >= target:
             break
     best = max(climbs, key=lambda k: (climbs[k][0], -k))
     score, refined = climbs[best]
