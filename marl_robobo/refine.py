@@ -24,13 +24,13 @@ protocol's ``[refine]`` table turns this on:
    luckiest on the scoring start poses, which is less safe on others.
 
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
-it covers, for foraging, the food it eats per step; as a multiple of what a random walk
-reaches on the same map from the same start, minus ``crash_cost`` per crash; averaged over
-``starts`` episodes of ``steps`` steps on each of the stages' maps, from the same start poses
-(and food) for every policy. The refined table's row for each
-state holds the six scores of the last time that state was compared, so its greedy policy is
-the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
-reach scores the same for all six; it keeps its action, a float step above the others.)
+it covers, for foraging, the food it eats per step; as a multiple of what a random walk reaches
+on the same map from the same start, minus ``crash_cost`` per crash; averaged over ``starts``
+episodes of ``steps`` steps on each of the stages' maps, from the same start poses (and food)
+for every policy. The refined table's row for each state holds the six scores of the last time
+that state was compared, so its greedy policy is the refined one and a real-robot script reads
+it as any Q-table. (A state the rollouts never reach scores the same for all six; it keeps its
+action, a float step above the others.)
 """
 
 from __future__ import annotations

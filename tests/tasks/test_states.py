@@ -18,10 +18,10 @@ def box_at(bearing_deg: float, distance: float, size: float = 0.08) -> str:
     return f"[[boxes]]\nx = {x}\ny = {y}\nwidth = {size}\nlength = {size}\nangle_deg = {bearing_deg}\n"
 
 
-def oa_state(make_scenario, body: str) -> str:
+def oa_state(make_scenario, body: str, task: ObstacleAvoidance = OA) -> str:
     world = World(make_scenario(body), seed=0)
     world.reset()
-    return OA.states[OA.state(world.ir().readings[0], None, {})]
+    return task.states[task.state(world.ir().readings[0], None, {})]
 
 
 @pytest.mark.parametrize(
@@ -58,10 +58,8 @@ def test_obstacles_on_both_sides_count_as_front(make_scenario):
     ],
 )
 def test_wedged_between_obstacles_ahead_and_behind(make_scenario, priority, front, back, expected):
-    world = World(make_scenario(box_at(0, front) + box_at(180, back)), seed=0)
-    world.reset()
     task = ObstacleAvoidance(ir=IRStates(priority=priority))
-    assert task.states[task.state(world.ir().readings[0], None, {})] == expected
+    assert oa_state(make_scenario, box_at(0, front) + box_at(180, back), task) == expected
 
 
 def test_unknown_priority_is_refused():
