@@ -11,7 +11,8 @@ import argparse
 import tempfile
 import time
 
-from marl_robobo.training import load_protocol, train
+from marl_robobo.experiments.protocols import load_protocol
+from marl_robobo.experiments.training import train
 
 
 def main() -> None:

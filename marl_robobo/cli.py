@@ -7,9 +7,9 @@ from pathlib import Path
 import click
 from tqdm import tqdm
 
-from marl_robobo.controllers import WANDERER_LEVELS, Wanderer
 from marl_robobo.sim import World, builtin_scenarios, load_scenario
 from marl_robobo.sim.render import compose, save_video
+from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
 
 
 TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
@@ -35,7 +35,7 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
     OUT/figures/*.png, OUT/metrics_<task>.csv and OUT/evaluation_<task>.csv (tidy tables),
     OUT/agent_<task>.gif and every run directory under OUT/runs/.
     """
-    from marl_robobo.reproduce import reproduce as run
+    from marl_robobo.experiments.reproduce import reproduce as run
 
     report = run(out, tuple(tasks) or tuple(TASKS), seeds, workers, epochs, steps, episodes)
     click.echo(f"wrote {report}")
@@ -44,7 +44,7 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
 @main.command()
 def scenarios() -> None:
     """List the built-in scenarios and training protocols."""
-    from marl_robobo.training import builtin_protocols, load_protocol
+    from marl_robobo.experiments.protocols import builtin_protocols, load_protocol
 
     click.echo("scenarios:")
     for name in builtin_scenarios():
@@ -99,15 +99,16 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
     policy is then run on the protocol's evaluation scenarios, beside the random and
     Braitenberg baselines, into OUT/<protocol>__evaluation.csv.
     """
-    from marl_robobo import training
+    from marl_robobo.experiments.runs import run_dir_name
+    from marl_robobo.experiments.training import train as run
 
     spec = _load_protocol(protocol)
     if epochs or steps:
         spec = spec.scaled(epochs, steps)
     runs = []
     for seed in seeds or range(n_seeds):
-        run_dir = out / training.run_dir_name(spec, seed)
-        metrics = training.train(spec, seed, run_dir, resume=not fresh)
+        run_dir = out / run_dir_name(spec, seed)
+        metrics = run(spec, seed, run_dir, resume=not fresh)
         last = metrics.iloc[-1]
         if "restart" in metrics:
             click.echo(f"{run_dir}: {metrics.restart.nunique()} restarts of {spec.total_epochs} epochs, then refined")
@@ -117,7 +118,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
         if "role" in metrics and metrics.learning.any() and metrics.role.nunique() > 1:
             click.echo(_cotraining_curves(metrics).to_string())
     if evaluate and spec.evaluation.scenarios:
-        from marl_robobo.evaluation import evaluate_runs
+        from marl_robobo.experiments.evaluation import evaluate_runs
 
         table = evaluate_runs(spec, runs, steps)
         path = out / f"{spec.name}__evaluation.csv"
@@ -129,7 +130,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
 
 
 def _avoidance_verdict(table) -> str:
-    from marl_robobo.evaluation import avoidance_by_run
+    from marl_robobo.experiments.evaluation import avoidance_by_run
 
     runs = avoidance_by_run(table)
     safe, explores, n = runs["verdict", "safe"], runs["verdict", "explores"], len(runs)
@@ -177,13 +178,11 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
     A learned table runs with the environment options it was trained with; --env-option
     overrides them (and sets them for a baseline).
     """
-    from marl_robobo.evaluation import evaluate as run
+    from marl_robobo.experiments.evaluation import evaluate as run, evaluate_chase
     from marl_robobo.learning import QTableMismatch
 
     try:
         if task == "predator_prey":
-            from marl_robobo.multi import evaluate_chase
-
             tables, options = _driver(task, policy, table_path, env_options)
             table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, options, policy)
         else:
@@ -216,11 +215,11 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
     """
     driver, options = _driver(task, policy, table_path, env_options)
     if task == "predator_prey":
-        from marl_robobo.multi import render_chase
+        from marl_robobo.experiments.rendering import render_chase
 
         frames = render_chase(driver, _load(scenario), steps, seed, size, options, progress=True)
     else:
-        from marl_robobo.evaluation import render_episode
+        from marl_robobo.experiments.rendering import render_episode
 
         frames = render_episode(driver, task, _load(scenario), steps, seed, size, options, progress=True)
     click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
@@ -240,8 +239,8 @@ def _driver(task: str, policy: str, table_path: Path | None, env_options) -> tup
 
 def _chase_tables(path: Path | None) -> dict:
     """Predator-prey tables by agent: every q_table_<agent>.json of a run directory, or one file."""
+    from marl_robobo.experiments.runs import load_tables
     from marl_robobo.learning import QTable
-    from marl_robobo.training import load_tables
 
     if path is None:
         raise click.UsageError("--policy learned needs --table: a run directory of `train predator_prey`, or a table")
@@ -254,7 +253,7 @@ def _chase_tables(path: Path | None) -> dict:
 
 
 def _policy(name: str, table_path: Path | None):
-    from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, TablePolicy
+    from marl_robobo.experiments.policies import BraitenbergPolicy, RandomPolicy, TablePolicy
     from marl_robobo.learning import QTable
 
     if name == "learned":
@@ -286,7 +285,7 @@ def _env_options(pairs) -> dict:
 
 
 def _load_protocol(protocol: str):
-    from marl_robobo.training import load_protocol
+    from marl_robobo.experiments.protocols import load_protocol
 
     try:
         return load_protocol(protocol)

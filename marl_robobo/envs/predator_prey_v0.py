@@ -20,7 +20,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from marl_robobo.controllers import scripted
+from marl_robobo.tasks.controllers import scripted
 from marl_robobo.envs.common import check_modes, feature_space_high, features, ir_states
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose

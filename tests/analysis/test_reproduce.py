@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from nbclient import NotebookClient
 
 from marl_robobo.cli import main
-from marl_robobo.reproduce import PROTOCOLS
+from marl_robobo.experiments.reproduce import PROTOCOLS
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.ipynb"))
 

@@ -94,7 +94,8 @@ def test_the_readme_python_examples_run():
 def test_a_table_is_evaluated_in_the_world_it_was_trained_in(tmp_path):
     import pandas as pd
 
-    from marl_robobo.evaluation import TablePolicy, evaluate
+    from marl_robobo.experiments.evaluation import evaluate
+    from marl_robobo.experiments.policies import TablePolicy
     from marl_robobo.learning import QTable
 
     runner = CliRunner()

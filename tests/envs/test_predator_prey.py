@@ -8,10 +8,10 @@ from click.testing import CliRunner
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 from marl_robobo.cli import main
-from marl_robobo.controllers import Evasive, Wanderer
 from marl_robobo.envs import predator_prey_v0
 from marl_robobo.sim import World, load_scenario
 from marl_robobo.sim.scenario import PoseSpec, RobotSpec
+from marl_robobo.tasks.controllers import Evasive, Wanderer
 
 BASE = load_scenario("predator_prey")
 LEARNING = load_scenario("predator_prey_learning")

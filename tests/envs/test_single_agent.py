@@ -106,7 +106,8 @@ def test_render_gives_the_top_down_view_and_camera():
 
 
 def test_braitenberg_baseline_avoids_walls_without_bad_decisions():
-    from marl_robobo.evaluation import BraitenbergPolicy, RandomPolicy, evaluate
+    from marl_robobo.experiments.evaluation import evaluate
+    from marl_robobo.experiments.policies import BraitenbergPolicy, RandomPolicy
 
     brait = evaluate(BraitenbergPolicy(), "obstacle_avoidance", "oa_walls", episodes=2, steps=300)
     rand = evaluate(RandomPolicy(), "obstacle_avoidance", "oa_walls", episodes=2, steps=300)

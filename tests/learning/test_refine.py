@@ -9,12 +9,13 @@ import pytest
 
 from marl_robobo.analysis import load_runs
 from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
+from marl_robobo.experiments.protocols import load_protocol
+from marl_robobo.experiments.refinement import PolicyScorer, refine
+from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
-from marl_robobo.refine import PolicyScorer, refine
 from marl_robobo.sim import ScenarioError
 from marl_robobo.tasks.actions import MOVE_ACTIONS
 from marl_robobo.tasks.single import OA_STATES
-from marl_robobo.training import load_protocol, train
 
 ACTIONS = [a.name for a in MOVE_ACTIONS]
 EXPLORE_ENV = load_protocol("obstacle_avoidance_explore").env

@@ -6,9 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from marl_robobo.experiments.protocols import builtin_protocols, load_protocol
+from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
 from marl_robobo.sim import ScenarioError
-from marl_robobo.training import builtin_protocols, load_protocol, train
 
 
 def test_paper_protocols_are_data():
@@ -88,7 +89,7 @@ def test_every_builtin_protocol_loads_and_trains(name, tmp_path):
 
 
 def test_avoidance_by_run_judges_each_run_on_its_worst_map():
-    from marl_robobo.evaluation import avoidance_by_run
+    from marl_robobo.experiments.evaluation import avoidance_by_run
 
     rows = []
     for run, maze_crashes in [(0, 1), (1, 5)]:

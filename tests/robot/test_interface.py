@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from marl_robobo.robobo import IRobobo
+from marl_robobo.robot import IRobobo, SimRobobo
 from marl_robobo.sim import World, load_scenario
-from marl_robobo.sim.interface import SimRobobo
 
 
 def test_sim_robobo_moves_reads_and_reports_its_pose():

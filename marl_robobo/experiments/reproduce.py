@@ -17,8 +17,10 @@ import pandas as pd
 from tqdm import tqdm
 
 from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure
+from marl_robobo.experiments.protocols import load_protocol
+from marl_robobo.experiments.runs import run_dir_name
+from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
-from marl_robobo.training import load_protocol, run_dir_name, train
 
 #: The paper's protocol of each task first, then the variants drawn beside it.
 PROTOCOLS: dict[str, tuple[str, ...]] = {
@@ -61,7 +63,7 @@ def _train_job(protocol_name: str, seed: int, out: str, epochs: int | None, step
 def _evaluate_job(protocol_name: str, runs: list, steps: int | None, episodes: int | None) -> pd.DataFrame:
     import dataclasses
 
-    from marl_robobo.evaluation import evaluate_runs
+    from marl_robobo.experiments.evaluation import evaluate_runs
 
     protocol = load_protocol(protocol_name)
     if episodes:
@@ -159,10 +161,10 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
 
 def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
     """A GIF of each task's trained agent, in the environment its protocol trained it in."""
-    from marl_robobo.evaluation import TablePolicy, render_episode
-    from marl_robobo.multi import render_chase
+    from marl_robobo.experiments.policies import TablePolicy
+    from marl_robobo.experiments.rendering import render_chase, render_episode
+    from marl_robobo.experiments.runs import SINGLE, load_tables
     from marl_robobo.sim.render import save_video
-    from marl_robobo.training import SINGLE, load_tables
 
     shown = {"obstacle_avoidance": "oa_maze", "foraging": "foraging", "predator_prey": "predator_prey"}
     gifs = {}
@@ -189,7 +191,7 @@ def _qtable_markdown(table: QTable) -> str:
 
 
 def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
-    from marl_robobo.evaluation import avoidance_by_run
+    from marl_robobo.experiments.evaluation import avoidance_by_run
 
     lines = []
     for protocol in PROTOCOLS[task]:

@@ -1,10 +1,10 @@
-"""A simulated Robobo behind the shared :class:`~marl_robobo.robobo.IRobobo` interface."""
+"""A simulated Robobo behind the shared :class:`~marl_robobo.robot.interface.IRobobo` interface."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from marl_robobo.robobo import IRobobo
+from marl_robobo.robot.interface import IRobobo
 from marl_robobo.sim.world import World
 
 

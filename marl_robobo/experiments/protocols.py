@@ -1,0 +1,131 @@
+"""Training protocols: the records of ``scenarios/protocols/*.toml``, loaded and validated.
+
+A protocol is a list of stages, each a scenario trained for some epochs of some steps with an
+epsilon schedule that starts again at the stage's first epoch; one Q-table is carried through
+all stages. Beside the stages it names the learning rule, the environment's options, the
+greedy evaluation, the co-training schedule of predator-prey and the rollout refinement (see
+:mod:`marl_robobo.experiments.refinement`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
+from marl_robobo.experiments.refinement import RefineSpec
+from marl_robobo.learning.schedules import make_schedule
+from marl_robobo.sim.scenario import ScenarioError, builtin_dir, parse_record, read_toml
+
+ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
+
+
+@dataclass(frozen=True)
+class EpsilonSpec:
+    kind: Literal["linear", "exponential", "constant"] = "linear"
+    start: float = 1.0
+    end: float = 0.1
+    step: float = 0.1  # linear: drop per epoch
+    decay: float = 0.8  # exponential: factor per epoch
+
+    def schedule(self):
+        if self.kind == "linear":
+            return make_schedule("linear", start=self.start, end=self.end, step=self.step)
+        if self.kind == "exponential":
+            return make_schedule("exponential", start=self.start, end=self.end, decay=self.decay)
+        return make_schedule("constant", value=self.start)
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    scenario: str
+    epochs: int = field(metadata={"min": 0, "strict": True})
+    steps: int = field(metadata={"min": 0, "strict": True})
+    epsilon: EpsilonSpec = EpsilonSpec()
+
+
+@dataclass(frozen=True)
+class LearningSpec:
+    algorithm: Literal["q_learning", "sarsa"] = "q_learning"
+    alpha: float = 0.1
+    gamma: float = 0.9
+    update_rule: Literal["standard", "paper_literal"] = "standard"
+
+
+@dataclass(frozen=True)
+class EvaluationSpec:
+    scenarios: tuple[str, ...] = ()
+    episodes: int = field(default=3, metadata={"min": 0, "strict": True})
+    steps: int = field(default=1000, metadata={"min": 0, "strict": True})
+
+
+@dataclass(frozen=True)
+class CoTrainingSpec:
+    """Who learns when predator and prey both learn: all at once, or one side at a time
+    for ``period`` epochs while the other side's policy stays frozen (greedy, no updates)."""
+
+    schedule: Literal["simultaneous", "alternating"] = "simultaneous"
+    period: int = field(default=1, metadata={"min": 0, "strict": True})
+    first: Literal["predator", "prey"] = "predator"
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    task: Literal["obstacle_avoidance", "foraging", "predator_prey"]
+    stages: tuple[StageSpec, ...]
+    description: str = ""
+    learning: LearningSpec = LearningSpec()
+    env: dict = field(default_factory=dict)  # options for the task's environment
+    evaluation: EvaluationSpec = EvaluationSpec()
+    cotraining: CoTrainingSpec = CoTrainingSpec()
+    refine: RefineSpec = RefineSpec()
+    source: str = field(default="<memory>", compare=False)
+
+    @property
+    def total_epochs(self) -> int:
+        return sum(s.epochs for s in self.stages)
+
+    def scaled(self, epochs: int | None = None, steps: int | None = None) -> "Protocol":
+        """The same protocol with every stage cut to ``epochs`` epochs of ``steps`` steps (and
+        the refinement's rollouts to ``steps`` steps)."""
+        stages = tuple(
+            dataclasses.replace(s, epochs=epochs or s.epochs, steps=steps or s.steps) for s in self.stages
+        )
+        refine = dataclasses.replace(self.refine, steps=steps or self.refine.steps)
+        return dataclasses.replace(self, stages=stages, refine=refine)
+
+
+def builtin_protocols() -> list[str]:
+    """Names of the protocols shipped with the library."""
+    return sorted(p.name[: -len(".toml")] for p in (builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
+
+
+def load_protocol(name_or_path: str | Path) -> Protocol:
+    """A built-in protocol by name (see ``scenarios/protocols/``) or a protocol file by path."""
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        candidate = builtin_dir() / "protocols" / f"{name_or_path}.toml"
+        if not candidate.is_file():
+            known = ", ".join(builtin_protocols())
+            raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {known}")
+        text, source = candidate.read_text(), f"protocols/{name_or_path}.toml"
+    else:
+        text, source = path.read_text(), str(path)
+    protocol = dataclasses.replace(parse_record(Protocol, read_toml(text, source), source), source=source)
+    if not protocol.stages:
+        raise ScenarioError(source, "stages", "at least one stage")
+    if protocol.refine.active and protocol.task == "predator_prey":
+        raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
+    return protocol
+
+
+def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):
+    if protocol.task == "predator_prey":
+        from marl_robobo.envs.predator_prey_v0 import parallel_env
+
+        return parallel_env(scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
+    return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
+

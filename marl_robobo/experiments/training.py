@@ -1,0 +1,160 @@
+"""The training driver: a protocol run for one seed into a run folder, epoch by epoch.
+
+Every completed epoch is checkpointed (the table, the metrics so far), so an interrupted run
+resumes from its last completed epoch and ends exactly as an uninterrupted one would: every
+epoch's random streams are made from the run's seed and the epoch's number. The epochs
+themselves are run by :mod:`~marl_robobo.experiments.single_agent` and
+:mod:`~marl_robobo.experiments.chase`; a protocol with an active ``[refine]`` table then goes
+through :mod:`~marl_robobo.experiments.refinement`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
+from marl_robobo.experiments.protocols import Protocol, make_env
+from marl_robobo.experiments.refinement import PolicyScorer, RefineSpec, refine
+from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, open_run, table_file
+from marl_robobo.experiments.single_agent import run_epoch
+from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
+from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
+
+
+def make_agent(protocol: Protocol, task: str, states, actions, table: QTable | None = None) -> QLearningAgent:
+    """The protocol's learner over a table with these labels: the given one, checked, or zeros."""
+    actions = tuple(actions)
+    if table is None:
+        table = QTable(task, states, actions)
+    else:
+        table.check_fits(task, states, actions)
+    spec = protocol.learning
+    cls = SarsaAgent if spec.algorithm == "sarsa" else QLearningAgent
+    return cls(table, spec.alpha, spec.gamma, spec.update_rule)
+
+
+def make_learners(protocol: Protocol, env, tables: dict[str, QTable]) -> dict[str, QLearningAgent]:
+    """One agent per learning robot, each owning its own table (given, or new and zero)."""
+    actions = [a.name for a in env.task.actions]
+    if protocol.task != "predator_prey":
+        return {SINGLE: make_agent(protocol, env.task.name, env.task.states, actions, tables.get(SINGLE))}
+    return {
+        name: make_agent(protocol, *env.agent_table_labels(name), actions, tables.get(name))
+        for name in env.possible_agents
+    }
+
+
+def train(
+    protocol: Protocol,
+    seed: int,
+    out_dir: str | Path,
+    resume: bool = True,
+    progress: bool = True,
+    stop_after: int | None = None,
+    label: str | None = None,
+) -> pd.DataFrame:
+    """Run a protocol for one seed into ``out_dir``; returns the per-epoch metrics.
+
+    With ``resume`` and a checkpoint of the same configuration in ``out_dir``, the completed
+    epochs are kept and training goes on from the next one. ``stop_after`` ends the run after
+    that many epochs in all (as an interruption would), leaving it resumable. ``label`` names
+    the progress bar.
+    """
+    from tqdm import tqdm
+
+    if protocol.refine.active:
+        return _train_refined(protocol, seed, out_dir, resume, progress, stop_after)
+    run = RunDirectory(out_dir)
+    config = {"protocol": jsonable(dataclasses.asdict(protocol)), "seed": seed}
+    rows: list[dict] = []
+    tables: dict[str, QTable] = {}
+    done = 0
+    checkpoint = open_run(run, config, resume)
+    if checkpoint is not None:
+        done = checkpoint["completed_epochs"]
+        rows = pd.read_csv(run.metrics).to_dict("records") if done else []
+        tables = load_tables(run.path)
+
+    epochs = [(i, stage, k) for i, stage in enumerate(protocol.stages) for k in range(stage.epochs)]
+    bar = tqdm(total=sum(stage.steps for _, stage, _ in epochs), initial=sum(stage.steps for _, stage, _ in epochs[:done]),
+               desc=label or f"{protocol.name} seed {seed}", unit="step", disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+    learners = None
+    env, env_stage = None, None
+    for epoch, (stage_index, stage, stage_epoch) in enumerate(epochs):
+        if epoch < done:
+            continue
+        if stop_after is not None and epoch >= stop_after:
+            break
+        if env_stage != stage_index:
+            env, env_stage = make_env(protocol, stage.scenario, stage.steps), stage_index
+        if learners is None:
+            learners = make_learners(protocol, env, tables)
+        for k, learner in enumerate(learners.values()):
+            learner.rng = np.random.default_rng(epoch_seed(seed, epoch, 1 + k))
+        epsilon = stage.epsilon.schedule()(stage_epoch)
+        common = {"task": protocol.task, "protocol": protocol.name, "seed": seed, "stage": stage_index,
+                  "scenario": stage.scenario, "epoch": epoch, "stage_epoch": stage_epoch, "epsilon": epsilon,
+                  "steps_budget": stage.steps}  # fmt: skip
+        if protocol.task == "predator_prey":
+            sides = learning_sides(protocol, epoch)
+            for row in run_chase_epoch(env, learners, epsilon, epoch_seed(seed, epoch), sides):
+                rows.append({**common, **row})
+        else:
+            rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
+        for name, learner in learners.items():
+            # The env options travel with the table: evaluating it elsewhere needs the same world.
+            learner.table.metadata.update(protocol=protocol.name, seed=seed, epochs=epoch + 1, env=dict(protocol.env))
+            learner.table.save(table_file(run, name))
+        write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
+        write_json_atomic(run.checkpoint, {"completed_epochs": epoch + 1, "agents": list(learners)})
+        bar.update(stage.steps)
+    bar.close()
+    return pd.DataFrame(rows)
+
+
+def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
+    """Every restart's Q-learning run, then rollout refinement (see :mod:`marl_robobo.experiments.refinement`);
+    returns every restart's per-epoch metrics, ``restart`` naming the restart."""
+    from tqdm import tqdm
+
+    run = RunDirectory(out_dir)
+    checkpoint = open_run(run, {"protocol": jsonable(dataclasses.asdict(protocol)), "seed": seed}, resume)
+    if checkpoint is not None and checkpoint.get("refined"):
+        return pd.read_csv(run.metrics)
+    spec, plain = protocol.refine, dataclasses.replace(protocol, refine=RefineSpec())
+    frames, tables = [], []
+    for k in range(spec.restarts):
+        left = None if stop_after is None else stop_after - k * protocol.total_epochs
+        if left is not None and left <= 0:
+            break
+        restart_dir = run.path / f"restart{k}"
+        restart_seed = seed if k == 0 else epoch_seed(seed, k, 90)
+        metrics = train(plain, restart_seed, restart_dir, resume, progress, left, f"{protocol.name} seed {seed} restart {k}")
+        frames.append(metrics.assign(seed=seed, restart=k))
+        if len(metrics) < protocol.total_epochs:
+            break
+        tables.append(load_tables(restart_dir)[SINGLE])
+    if not frames:
+        return pd.DataFrame()
+    metrics = pd.concat(frames, ignore_index=True)
+    write_text_atomic(run.metrics, metrics.to_csv(index=False))
+    if len(tables) < spec.restarts:  # interrupted: resuming goes on from here
+        return metrics
+    scenarios = list(dict.fromkeys(stage.scenario for stage in protocol.stages))
+    scorer = PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
+                          [epoch_seed(seed, j, 91) for j in range(spec.starts)], spec.steps, spec.crash_cost)  # fmt: skip
+    bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
+               file=sys.stderr, leave=False)  # fmt: skip
+    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar)
+    bar.close()
+    table.metadata.update(protocol=protocol.name, seed=seed, epochs=protocol.total_epochs, env=dict(protocol.env))
+    table.save(run.table)
+    write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
+    write_json_atomic(run.checkpoint, {"completed_epochs": protocol.total_epochs, "agents": [SINGLE], "refined": True})
+    return metrics
+
