@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.reality import RealityProfile, RealityRanges, load_reality
 from marl_robobo.sim.scenario import Scenario
-from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN, hardware_curve
+from marl_robobo.sim.sensors import hardware_curve, max_reading, simulated_equivalent
 from marl_robobo.sim.vision import Blob
 from marl_robobo.tasks.perception import IRStates
 
@@ -21,25 +22,44 @@ def check_modes(observation: str, render_mode: str | None, render_modes: list[st
         raise ValueError(f"render_mode must be one of {render_modes} or None, got {render_mode!r}")
 
 
-def max_reading(scenario: Scenario) -> float:
-    """The largest reading an IR sensor can give under the scenario's response model."""
-    ir = scenario.ir
-    if ir.response == "hardware":
-        return hardware_curve().peak
-    return ir.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
-
-
 def ir_states(scenario: Scenario, threshold: float | None, priority: str = "front") -> IRStates:
-    """IR state settings; the default threshold suits the scenario's IR response model."""
+    """IR state settings for the scenario's IR response. ``threshold`` is in simulated-response
+    units, a distance (see :mod:`marl_robobo.tasks.perception`), on either response. On the
+    hardware curve, which saturates about 6 cm from a surface, the paper's crash is a reading
+    at 90 % of the largest one."""
+    options = {"priority": priority, "response": scenario.ir.response}
+    if threshold is not None:
+        options["threshold"] = threshold
     if scenario.ir.response == "hardware":
         curve = hardware_curve()
-        return IRStates(threshold=150.0 if threshold is None else threshold, near_max=0.9 * curve.peak, priority=priority)
-    return IRStates(priority=priority) if threshold is None else IRStates(threshold=threshold, priority=priority)
+        front = IR_NAMES.index("FrontC")
+        peak = np.where(np.arange(len(IR_NAMES)) == front, 0.9 * curve.peak, 0.0)
+        options["near_max"] = float(simulated_equivalent(peak)[front])
+    return IRStates(**options)
+
+
+def reality_options(reality, reality_ranges) -> tuple[RealityProfile, RealityRanges]:
+    """The profile (a name, a path, a profile; None: nominal) and the randomization ranges
+    (``{section: {field: [low, high]}}`` or :class:`RealityRanges`) an environment runs under."""
+    profile = load_reality(reality)
+    if isinstance(reality_ranges, RealityRanges):
+        return profile, reality_ranges
+    return profile, RealityRanges.parse(reality_ranges or {}, "reality_ranges", "reality_ranges")
+
+
+def draw_reality(world, profile: RealityProfile, ranges: RealityRanges, rng) -> dict[str, float]:
+    """Put the world under one draw of the ranges around ``profile`` (from ``rng``, the env's
+    generator) for its next reset; returns the drawn values, ``{}`` without ranges."""
+    if not ranges:
+        return {}
+    drawn_profile, drawn = ranges.draw(profile, rng)
+    world.set_reality(drawn_profile)
+    return drawn
 
 
 def feature_space_high(scenario: Scenario, with_blob: bool) -> np.ndarray:
     """Upper bounds of the feature vector: eight IR readings, then four blob features."""
-    return np.concatenate((np.full(len(IR_NAMES), max_reading(scenario)), np.ones(4 if with_blob else 0))).astype(np.float32)
+    return np.concatenate((np.full(len(IR_NAMES), max_reading(scenario.ir)), np.ones(4 if with_blob else 0))).astype(np.float32)
 
 
 def features(readings: np.ndarray, blob: Blob | None, with_blob: bool, low: np.ndarray, high: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from marl_robobo.tasks.controllers import scripted
-from marl_robobo.envs.common import check_modes, feature_space_high, features, ir_states
+from marl_robobo.envs.common import check_modes, draw_reality, feature_space_high, features, ir_states, reality_options
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.scenario import Scenario
@@ -105,20 +105,23 @@ class PredatorPreyEnv(ParallelEnv):
         close_area: float = 0.02,
         render_mode: str | None = None,
         render_size: int = 360,
+        reality=None,
+        reality_ranges=None,
     ):
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        self.reality, self.reality_ranges = reality_options(reality, reality_ranges)
         check_modes(observation, render_mode, self.metadata["render_modes"])
         roles = [r.role for r in self.scenario.robots]
         if roles.count("predator") < 1 or roles.count("prey") < 1:
             raise ValueError(f"{self.scenario.source}: predator-prey needs robots of role 'predator' and 'prey', got {roles}")
         self.task = Chase(
-            ir=ir_states(self.scenario, ir_threshold), blobs=BlobStates(close_area=close_area),
+            ir=ir_states(self.reality.scenario_for(self.scenario), ir_threshold), blobs=BlobStates(close_area=close_area),
             prey_rewards=prey_rewards, capture_reward=capture_reward,
             collision_reward=collision_reward, obstacle_reward=obstacle_reward,
         )  # fmt: skip
         self.observation_mode, self.max_steps = observation, max_steps
         self.render_mode, self.render_size = render_mode, render_size
-        self.world = World(self.scenario)
+        self.world = World(self.scenario, reality=self.reality)
         # Robot index of every agent and scripted prey, named by role and order.
         self.predators: list[int] = [i for i, r in enumerate(self.scenario.robots) if r.role == "predator"]
         self.prey: list[int] = [i for i, r in enumerate(self.scenario.robots) if r.role == "prey"]
@@ -183,6 +186,7 @@ class PredatorPreyEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
+        drawn = draw_reality(self.world, self.reality, self.reality_ranges, self.np_random)
         self.world.reset(rng=self.np_random)
         self.agents = list(self.possible_agents)
         self._memory = {i: {} for i in range(len(self.scenario.robots))}
@@ -193,6 +197,9 @@ class PredatorPreyEnv(ParallelEnv):
         self._sensed = self._sense_all()
         observations = {a: self._observation(a, *self._sensed[self.robot_of[a]]) for a in self.agents}
         infos = {a: self._agent_info(self.robot_of[a], {}, 0) for a in self.agents}
+        if drawn:
+            for info in infos.values():
+                info["reality"] = drawn
         return observations, infos
 
     def _agent_info(self, robot: int, terms: dict, captures: int) -> dict:

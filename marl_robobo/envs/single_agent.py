@@ -9,8 +9,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from marl_robobo.envs.common import check_modes, feature_space_high, features, ir_states
+from marl_robobo.envs.common import check_modes, draw_reality, feature_space_high, features, ir_states, reality_options
 from marl_robobo.sim import BlobDetector, World, load_scenario
+from marl_robobo.sim.reality import load_reality
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.robot import wheel_speed
 from marl_robobo.sim.scenario import Scenario
@@ -33,6 +34,8 @@ class RoboboTaskEnv(gym.Env):
         max_steps: int = 1000,
         render_mode: str | None = None,
         render_size: int = 360,
+        reality=None,
+        reality_ranges=None,
     ):
         self.task = task
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
@@ -41,7 +44,8 @@ class RoboboTaskEnv(gym.Env):
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
         self.observation_mode, self.max_steps = observation, max_steps
         self.render_mode, self.render_size = render_mode, render_size
-        self.world = World(self.scenario)
+        self.reality, self.reality_ranges = reality_options(reality, reality_ranges)
+        self.world = World(self.scenario, reality=self.reality)
         self.detector = BlobDetector((task.colour,)) if task.needs_camera else None
         self.action_space = spaces.Discrete(len(task.actions))
         if observation == "discrete":
@@ -77,6 +81,7 @@ class RoboboTaskEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        drawn = draw_reality(self.world, self.reality, self.reality_ranges, self.np_random)
         self.world.reset(rng=self.np_random)
         self._memory = {}
         self._steps = 0
@@ -86,7 +91,10 @@ class RoboboTaskEnv(gym.Env):
         self.coverage.visit(x, y)
         readings, blob, state = self._sense()
         self._state = state
-        return self._observation(readings, blob, state), self._info(readings, blob, state)
+        info = self._info(readings, blob, state)
+        if drawn:
+            info["reality"] = drawn
+        return self._observation(readings, blob, state), info
 
     def step(self, action):
         if not self.action_space.contains(action):
@@ -210,17 +218,19 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         coverage_reward: float = 0.0,
         reverse_speed: int = 60,
         render_mode: str | None = None,
+        reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        reality = load_reality(reality)
         task = ObstacleAvoidance(
-            ir=ir_states(sc, ir_threshold, ir_priority),
+            ir=ir_states(reality.scenario_for(sc), ir_threshold, ir_priority),
             progress_reward=progress_reward,
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,
             actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),
         )
-        super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
+        super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)
 
 
 class ForagingEnv(RoboboTaskEnv):
@@ -282,10 +292,13 @@ class ForagingEnv(RoboboTaskEnv):
         food_reward: float = 0.0,
         close_area: float = 0.02,
         render_mode: str | None = None,
+        reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
-        task = Foraging(ir=ir_states(sc, ir_threshold), blobs=BlobStates(close_area=close_area), food_reward=food_reward)
-        super().__init__(task, sc, observation, max_steps, render_mode, **kwargs)
+        reality = load_reality(reality)
+        ir = ir_states(reality.scenario_for(sc), ir_threshold)
+        task = Foraging(ir=ir, blobs=BlobStates(close_area=close_area), food_reward=food_reward)
+        super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

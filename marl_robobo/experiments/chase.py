@@ -54,7 +54,8 @@ def run_chase_epoch(
         observations = next_obs
         actions = {a: next_actions[a] for a in env.agents}
     captured = env.captured
+    drawn = {f"reality.{key}": value for key, value in next(iter(infos.values()), {}).get("reality", {}).items()}
     return [
-        {"agent": a, "role": role[a], "learning": learns[a], **stats[a], "prey_captured": captured}
+        {"agent": a, "role": role[a], "learning": learns[a], **stats[a], "prey_captured": captured, **drawn}
         for a in env.possible_agents
     ]

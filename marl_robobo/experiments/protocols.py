@@ -3,8 +3,9 @@
 A protocol is a list of stages, each a scenario trained for some epochs of some steps with an
 epsilon schedule that starts again at the stage's first epoch; one Q-table is carried through
 all stages. Beside the stages it names the learning rule, the environment's options, the
-greedy evaluation, the co-training schedule of predator-prey and the rollout refinement (see
-:mod:`marl_robobo.experiments.refinement`).
+greedy evaluation, the co-training schedule of predator-prey, the rollout refinement (see
+:mod:`marl_robobo.experiments.refinement`) and the domain randomization of training (see
+:mod:`marl_robobo.sim.reality`; evaluation runs nominally).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Literal
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.experiments.refinement import RefineSpec
 from marl_robobo.learning.schedules import make_schedule
+from marl_robobo.sim.reality import RealityRanges, builtin_profiles, load_reality
 from marl_robobo.sim.scenario import ScenarioError, builtin_dir, parse_record, read_toml
 
 ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
@@ -72,6 +74,24 @@ class CoTrainingSpec:
 
 
 @dataclass(frozen=True)
+class RandomizationSpec:
+    """Domain randomization in training: every episode runs under ``profile`` with one value
+    drawn, from the env's generator, in each range of ``ranges``
+    (``{section: {field: [low, high]}}``, see :class:`~marl_robobo.sim.reality.RealityRanges`)."""
+
+    profile: str = "nominal"
+    ranges: dict = field(default_factory=dict)
+
+    @property
+    def active(self) -> bool:
+        return self.profile != "nominal" or bool(self.ranges)
+
+    def env_options(self) -> dict:
+        """The environment options that train under it (none when it is off)."""
+        return {"reality": self.profile, "reality_ranges": self.ranges} if self.active else {}
+
+
+@dataclass(frozen=True)
 class Protocol:
     name: str
     task: Literal["obstacle_avoidance", "foraging", "predator_prey"]
@@ -82,6 +102,7 @@ class Protocol:
     evaluation: EvaluationSpec = EvaluationSpec()
     cotraining: CoTrainingSpec = CoTrainingSpec()
     refine: RefineSpec = RefineSpec()
+    randomization: RandomizationSpec = RandomizationSpec()
     source: str = field(default="<memory>", compare=False)
 
     @property
@@ -119,13 +140,21 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
         raise ScenarioError(source, "stages", "at least one stage")
     if protocol.refine.active and protocol.task == "predator_prey":
         raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
+    try:
+        load_reality(protocol.randomization.profile)
+    except (KeyError, FileNotFoundError) as err:
+        raise ScenarioError(source, "randomization.profile", "a reality profile: " + ", ".join(builtin_profiles()),
+                            protocol.randomization.profile) from err  # fmt: skip
+    RealityRanges.parse(protocol.randomization.ranges, source, "randomization.ranges")
     return protocol
 
 
 def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):
+    """The environment a protocol trains in: its task's, with its env options and randomization."""
+    options = {**protocol.env, **protocol.randomization.env_options(), **kwargs}
     if protocol.task == "predator_prey":
         from marl_robobo.envs.predator_prey_v0 import parallel_env
 
-        return parallel_env(scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
-    return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **protocol.env, **kwargs)
+        return parallel_env(scenario=scenario, max_steps=max_steps, **options)
+    return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **options)
 

@@ -10,7 +10,8 @@ from marl_robobo.tasks.metrics import EpochMetrics
 def run_epoch(env: RoboboTaskEnv, agent: QLearningAgent, epsilon: float, seed: int, learn: bool = True) -> EpochMetrics:
     """One epoch (an episode of up to the env's max_steps): act, learn, and count."""
     metrics = EpochMetrics()
-    state, _ = env.reset(seed=seed)
+    state, info = env.reset(seed=seed)
+    metrics.start(info)
     action = agent.act(state, epsilon)
     while True:
         next_state, reward, terminated, truncated, info = env.step(action)

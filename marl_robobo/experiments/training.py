@@ -38,6 +38,15 @@ def make_agent(protocol: Protocol, task: str, states, actions, table: QTable | N
     return cls(table, spec.alpha, spec.gamma, spec.update_rule)
 
 
+def table_metadata(protocol: Protocol, seed: int, epochs: int) -> dict:
+    """What a saved table says of its training. The env options travel with it, since evaluating
+    it elsewhere needs the same world; the randomization it trained under, where it had one."""
+    metadata = {"protocol": protocol.name, "seed": seed, "epochs": epochs, "env": dict(protocol.env)}
+    if protocol.randomization.active:
+        metadata["randomization"] = jsonable(dataclasses.asdict(protocol.randomization))
+    return metadata
+
+
 def make_learners(protocol: Protocol, env, tables: dict[str, QTable]) -> dict[str, QLearningAgent]:
     """One agent per learning robot, each owning its own table (given, or new and zero)."""
     actions = [a.name for a in env.task.actions]
@@ -107,8 +116,7 @@ def train(
         else:
             rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
         for name, learner in learners.items():
-            # The env options travel with the table: evaluating it elsewhere needs the same world.
-            learner.table.metadata.update(protocol=protocol.name, seed=seed, epochs=epoch + 1, env=dict(protocol.env))
+            learner.table.metadata.update(table_metadata(protocol, seed, epoch + 1))
             learner.table.save(table_file(run, name))
         write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
         write_json_atomic(run.checkpoint, {"completed_epochs": epoch + 1, "agents": list(learners)})
@@ -152,7 +160,7 @@ def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progres
                file=sys.stderr, leave=False)  # fmt: skip
     table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar)
     bar.close()
-    table.metadata.update(protocol=protocol.name, seed=seed, epochs=protocol.total_epochs, env=dict(protocol.env))
+    table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs))
     table.save(run.table)
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
     write_json_atomic(run.checkpoint, {"completed_epochs": protocol.total_epochs, "agents": [SINGLE], "refined": True})

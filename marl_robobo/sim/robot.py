@@ -50,9 +50,14 @@ def wheel_speed(command: float, drive: DriveSpec) -> float:
 class Robot:
     """One simulated Robobo: its pymunk body, shape and the wheel commands it holds."""
 
-    def __init__(self, index: int, name: str, colour: str, role: str, drive: DriveSpec, mass: float):
+    def __init__(
+        self, index: int, name: str, colour: str, role: str, drive: DriveSpec, mass: float,
+        dead_zone: float = 0.0, saturation: float = COMMAND_LIMIT,
+    ):  # fmt: skip
         self.index, self.name, self.colour, self.role = index, name, colour, role
         self.drive = drive
+        self.dead_zone = dead_zone  # command units: a wheel commanded less than this stays still
+        self.saturation = saturation  # command units: the largest command a wheel follows
         self.body = pymunk.Body(mass, pymunk.moment_for_poly(mass, geometry.ROBOT_CORNERS.tolist()))
         self.shape = pymunk.Poly(self.body, geometry.ROBOT_CORNERS.tolist())
         self.shape.friction = 0.6
@@ -109,9 +114,19 @@ class Robot:
             raise ValueError(f"wheel commands must be finite numbers, got {left!r}, {right!r}")
         left = min(max(left, -COMMAND_LIMIT), COMMAND_LIMIT)
         right = min(max(right, -COMMAND_LIMIT), COMMAND_LIMIT)
-        vl = wheel_speed(left, self.drive) * self.drive.left_gain
-        vr = wheel_speed(right, self.drive) * self.drive.right_gain
+        driven = [min(max(c, -self.saturation), self.saturation) if abs(c) >= self.dead_zone else 0.0 for c in (left, right)]
+        vl = wheel_speed(driven[0], self.drive) * self.drive.left_gain
+        vr = wheel_speed(driven[1], self.drive) * self.drive.right_gain
         return (left, right), (vl + vr) / 2.0, (vr - vl) / geometry.WHEEL_SEPARATION
+
+    @property
+    def motion(self) -> tuple[tuple[float, float], float, float]:
+        """The held commands, forward speed and turn rate, as :meth:`set_wheels` sets them."""
+        return self.commands, self.forward_speed, self.turn_rate
+
+    @motion.setter
+    def motion(self, motion: tuple[tuple[float, float], float, float]) -> None:
+        self.commands, self.forward_speed, self.turn_rate = motion
 
     def aim(self) -> None:
         """Set the control body moving along the arc the held commands drive from the current pose."""

@@ -252,7 +252,7 @@ def _describe(tp) -> str:
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
     if origin is tuple:
-        return "an array of tables"
+        return "an array of strings" if typing.get_args(tp)[0] is str else "an array of tables"
     if dataclasses.is_dataclass(tp):
         return "a table"
     return str(tp)
@@ -286,7 +286,7 @@ def _convert(tp, value, source: str, key: str):
     if origin is tuple:
         (item,) = typing.get_args(tp)[:1]
         if not isinstance(value, list):
-            raise ScenarioError(source, key, "an array of tables", value)
+            raise ScenarioError(source, key, _describe(tp), value)
         return tuple(_convert(item, v, source, f"{key}[{i}]") for i, v in enumerate(value))
     if dataclasses.is_dataclass(tp):
         return parse_record(tp, value, source, key)
@@ -296,8 +296,9 @@ def _convert(tp, value, source: str, key: str):
 def parse_record(cls, table, source: str, prefix: str = ""):
     """Build the frozen dataclass ``cls`` from a TOML table, checking every key and value.
 
-    Fields typed float, int, bool, str, Literal, a nested dataclass, a tuple of dataclasses or
-    dict are understood; ``min`` in a field's metadata bounds it from below.
+    Fields typed float, int, bool, str, Literal, a nested dataclass, a tuple of dataclasses, a
+    tuple of strings or dict are understood; ``min`` in a field's metadata bounds it from below
+    (``strict`` says whether the bound itself is allowed), ``max`` from above (inclusive).
     """
     if not isinstance(table, dict):
         raise ScenarioError(source, prefix or "<top level>", "a table", table)
@@ -315,12 +316,14 @@ def parse_record(cls, table, source: str, prefix: str = ""):
                 raise ScenarioError(source, key, f"{_describe(hints[name])} (the key is missing)")
             continue
         value = _convert(hints[name], table[name], source, key)
-        lower = f.metadata.get("min")
+        lower, upper = f.metadata.get("min"), f.metadata.get("max")
         if lower is not None:
             bad = value <= lower if f.metadata["strict"] else value < lower
             if bad:
                 relation = ">" if f.metadata["strict"] else ">="
-                raise ScenarioError(source, key, f"a value {relation} {lower:g}", value)
+                raise ScenarioError(source, key, f"a value {relation} {lower:g}" + (f" and <= {upper:g}" if upper is not None else ""), value)
+        if upper is not None and value > upper:
+            raise ScenarioError(source, key, f"a value <= {upper:g}", value)
         if name.endswith("colour") and value not in COLOURS:
             raise ScenarioError(source, key, "a colour name: " + ", ".join(COLOURS), value)
         values[name] = value

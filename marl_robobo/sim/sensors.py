@@ -49,6 +49,20 @@ class HardwareCurve:
         d = np.maximum(nearest, MIN_DISTANCE)
         return np.rint(np.minimum(self.floor + np.where(hit, self.gain * d**-self.exponent, 0.0), self.peak))
 
+    def distance(self, readings: np.ndarray) -> np.ndarray:
+        """The distance (m) each of eight readings stands for; inf at or below the idle floor."""
+        excess = np.asarray(readings, dtype=float) - self.floor
+        with np.errstate(divide="ignore"):
+            return np.where(excess > 0, (np.maximum(excess, 1e-12) / self.gain) ** (-1.0 / self.exponent), np.inf)
+
+
+def simulated_equivalent(readings: np.ndarray, rays: int = 3) -> np.ndarray:
+    """Hardware readings as the simulated ``rays``-ray response would read the same distances
+    (a flat surface straight ahead, every ray hitting): what keeps a threshold chosen in
+    simulation at the same distance on the hardware curve."""
+    d = hardware_curve().distance(readings)
+    return np.where(np.isfinite(d), rays * SIM_GAIN * np.maximum(d, MIN_DISTANCE) ** -SIM_EXPONENT, 0.0)
+
 
 @functools.cache
 def hardware_curve() -> HardwareCurve:
@@ -87,6 +101,13 @@ def ir_readings(poses: np.ndarray, scene, spec) -> tuple[np.ndarray, np.ndarray]
     if spec.response == "hardware":
         readings = hardware_curve()(nearest, np.isfinite(nearest))
     return readings, nearest
+
+
+def max_reading(spec) -> float:
+    """The largest reading an IR sensor can give under the IR record's response model."""
+    if spec.response == "hardware":
+        return hardware_curve().peak
+    return spec.fan_rays * SIM_GAIN * MIN_DISTANCE**-SIM_EXPONENT
 
 
 @functools.cache

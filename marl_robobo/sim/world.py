@@ -6,10 +6,15 @@ draws from that generator, so one seed gives one run, bit for bit. A control ste
 robot's wheel commands for ``physics.control_step`` seconds, in fixed physics substeps.
 Collision callbacks only record what touched what; effects (food disappearing) are applied
 after each substep.
+
+A reality profile (:mod:`marl_robobo.sim.reality`) perturbs the actuation, the IR readings and
+the camera frames as a real robot would; under the nominal profile the world is the plain
+simulator, bit for bit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -19,6 +24,7 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from marl_robobo.sim import geometry, placement, raycast, sensors
 from marl_robobo.sim.camera import Camera
+from marl_robobo.sim.reality import NOMINAL, RealityEpisode, RealityProfile
 from marl_robobo.sim.robot import Robot, wheel_speed
 from marl_robobo.sim.scenario import COLOURS, Scenario
 from marl_robobo.sim.vision import Blob, BlobDetector
@@ -49,21 +55,47 @@ class IRReading(NamedTuple):
 
 
 class World:
-    """A scenario brought to life. Call :meth:`reset` before stepping."""
+    """A scenario brought to life, under a reality profile (nominal by default). Call
+    :meth:`reset` before stepping."""
 
-    def __init__(self, scenario: Scenario, seed: int | None = None):
-        self.scenario = scenario
-        self._check_time_step()
+    def __init__(self, scenario: Scenario, seed: int | None = None, reality: RealityProfile = NOMINAL):
         self.robots: list[Robot] = []
         self.rng = np.random.default_rng(seed)
-        self.camera = Camera(scenario.camera, COLOURS[scenario.arena.floor_colour])
+        self.base_scenario = scenario
+        self.set_reality(reality)
         self.time = 0.0
         self.steps = 0
         self.events = StepEvents([])
 
+    def set_reality(self, reality: RealityProfile) -> None:
+        """Run under ``reality`` from the next :meth:`reset` on; the scenario's IR response is
+        the profile's where it names one."""
+        self.reality = reality
+        scenario = self.scenario = reality.scenario_for(self.base_scenario)
+        act = reality.actuation
+        self._drive = dataclasses.replace(
+            scenario.drive, left_gain=scenario.drive.left_gain * act.left_gain, right_gain=scenario.drive.right_gain * act.right_gain
+        ) if not reality.is_nominal else scenario.drive  # fmt: skip
+        self._check_time_step()
+        dt = scenario.physics.dt
+        self._latency = round(act.latency / dt)
+        if self._latency and self._latency >= self._step_substeps(scenario.physics.substeps):
+            raise ValueError(
+                f"{reality.source}: actuation.latency: expected a latency shorter than a control step "
+                f"({scenario.physics.control_step} s less actuation.blocking_early), got {act.latency} s"
+            )
+        camera = dataclasses.replace(scenario.camera, tilt_deg=scenario.camera.tilt_deg + reality.camera.tilt_offset_deg)
+        if getattr(self, "camera", None) is None or self.camera.spec != camera:
+            self.camera = Camera(camera, COLOURS[scenario.arena.floor_colour])
+
+    def _step_substeps(self, substeps: int) -> int:
+        """Substeps of a control step once a blocking move's early end is taken off."""
+        early = round(self.reality.actuation.blocking_early / self.scenario.physics.dt)
+        return max(1, substeps - early)
+
     def _check_time_step(self) -> None:
         sc = self.scenario
-        top = abs(wheel_speed(100, sc.drive)) * max(sc.drive.left_gain, sc.drive.right_gain)
+        top = abs(wheel_speed(100, sc.drive)) * max(self._drive.left_gain, self._drive.right_gain)
         # The fastest-moving point of a robot is a corner while it spins in place.
         corner_speed = max(top, 2 * top * geometry.ROBOT_RADIUS / geometry.WHEEL_SEPARATION, 1e-9)
         thinnest = min([sc.arena.wall_thickness, *(w.thickness for w in sc.maze)])
@@ -134,8 +166,9 @@ class World:
         self.food_active = np.ones(len(self.food_positions), dtype=np.bool_)
 
         self.robots = []
+        act = self.reality.actuation
         for i, (spec, pose) in enumerate(zip(sc.robots, poses)):
-            robot = Robot(i, spec.name, spec.colour, spec.role, sc.drive, sc.physics.robot_mass)
+            robot = Robot(i, spec.name, spec.colour, spec.role, self._drive, sc.physics.robot_mass, act.dead_zone, act.saturation)
             robot.shape.collision_type = ROBOT
             robot.add_to(self.space, pose)
             self._shape_robot[robot.shape] = i
@@ -154,6 +187,10 @@ class World:
         self._pending_food: list[tuple[int, int]] = []  # filled by the callback, emptied after each substep
         self.events = StepEvents([set() for _ in self.robots])
         self._fresh_space = True
+        self._episode = None
+        if not self.reality.is_nominal:
+            self._episode = RealityEpisode(self.reality, len(self.robots), self.rng, sensors.max_reading(sc.ir), sc.ir.range)
+            self._motions = [robot.motion for robot in self.robots]  # what latency holds back
         self._invalidate()
 
     # ------------------------------------------------------------------ collisions (record only)
@@ -217,10 +254,45 @@ class World:
         substeps = self._substeps if duration is None else max(1, round(duration / dt))
         # Released touches are deleted, so what is left is what still touches.
         self.events = StepEvents([set(touching) for touching in self._touching], set(self._touching_pairs))
+        if self._episode is not None:
+            return self._step_perturbed(substeps)
         for robot in self.robots:
             robot.aim()
-        space = self.space
-        for _ in range(substeps):
+        self._run_substeps(substeps)
+        return self._end_step(substeps)
+
+    def _step_perturbed(self, substeps: int) -> StepEvents:
+        """A control step under a reality profile: shortened by a blocking move's early end,
+        jittered, the new commands late by the latency, the bodies pushed at random."""
+        act, rng = self.reality.actuation, self.rng
+        substeps = self._step_substeps(substeps)
+        if act.period_jitter:
+            jitter = round(act.period_jitter / self._dt)
+            substeps = max(1, substeps + int(rng.integers(-jitter, jitter + 1)))
+        pushes = None
+        if act.force_std or act.torque_std:
+            pushes = rng.standard_normal((substeps, len(self.robots), 3)) * (act.force_std, act.force_std, act.torque_std)
+        new = [robot.motion for robot in self.robots]
+        late = min(self._latency, substeps)
+        done = 0
+        for phase, length in ((self._motions, late), (new, substeps - late)):
+            if not length:
+                continue
+            for robot, motion in zip(self.robots, phase):
+                robot.motion = motion
+                robot.aim()
+            self._run_substeps(length, None if pushes is None else pushes[done : done + length])
+            done += length
+        self._motions = new
+        return self._end_step(substeps)
+
+    def _run_substeps(self, substeps: int, pushes: np.ndarray | None = None) -> None:
+        dt, space = self._dt, self.space
+        for k in range(substeps):
+            if pushes is not None:
+                for robot, (fx, fy, torque) in zip(self.robots, pushes[k].tolist()):
+                    _cp.cpBodySetForce(robot._body_ptr, (fx, fy))
+                    _cp.cpBodySetTorque(robot._body_ptr, torque)
             # pymunk's Space.step wraps Chipmunk's with bookkeeping for bodies added since the
             # last step and for changes made inside callbacks. Only the first step of a fresh
             # space needs it (our callbacks only record, and food is removed between steps), so
@@ -234,7 +306,9 @@ class World:
                 for robot_index, food in self._pending_food:
                     self._eat(robot_index, food)
                 self._pending_food.clear()
-        self.time += substeps * dt
+
+    def _end_step(self, substeps: int) -> StepEvents:
+        self.time += substeps * self._dt
         self.steps += 1
         self._invalidate()
         return self.events
@@ -269,7 +343,10 @@ class World:
             spec = self.scenario.ir
             readings, nearest = sensors.ir_readings(self.poses, self.scene, spec)
             if spec.noise_std > 0:
-                readings = np.maximum(readings + self.rng.normal(0.0, spec.noise_std, readings.shape), 0.0)
+                noisy = readings + self.rng.normal(0.0, spec.noise_std, readings.shape)
+                readings = np.clip(noisy, 0.0, sensors.max_reading(spec))
+            if self._episode is not None:
+                readings = self._episode.ir(readings, nearest, self.time)
             self._ir = IRReading(readings, nearest)
         return self._ir
 
@@ -277,6 +354,8 @@ class World:
         """(N, H, W, 3) BGR frames of every robot's phone camera, rendered on demand."""
         if self._frames is None:
             frames = self.camera.render(self.poses, self.scene)
+            if self._episode is not None:
+                frames = self._episode.frames(frames)
             self._frames = frames
         return self._frames
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 
 @dataclass
@@ -19,6 +19,11 @@ class EpochMetrics:
     coverage: float = 0.0  # share of free 10 cm cells visited
     food_collected: int = 0
     steps_to_all_food: float = math.nan  # steps until the last item was eaten, if it was
+    reality: dict = field(default_factory=dict)  # values drawn by domain randomization, by section.field
+
+    def start(self, info: dict) -> None:
+        """Take what the reset's info says of the episode (the randomization's draws)."""
+        self.reality = dict(info.get("reality", {}))
 
     def add(self, reward: float, info: dict, coverage: float) -> None:
         self.steps += 1
@@ -34,6 +39,7 @@ class EpochMetrics:
 
     def row(self) -> dict:
         row = asdict(self)
+        row.update({f"reality.{key}": value for key, value in row.pop("reality").items()})
         row["steps_per_food"] = self.steps / self.food_collected if self.food_collected else math.nan
         row["crashes_per_1000_steps"] = 1000.0 * self.crashes / self.steps if self.steps else math.nan
         return row

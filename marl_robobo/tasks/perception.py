@@ -6,7 +6,11 @@ configurable through :class:`IRStates`:
 
 - front: FrontC; left: FrontL and FrontLL; right: FrontR and FrontRR; back-left: BackL;
   back-right: BackR; BackC alone counts as both back sensors.
-- a sensor "detects" when its reading exceeds ``threshold``.
+- a sensor "detects" when its reading exceeds ``threshold``. Thresholds are in the units of
+  the simulated 3-ray response, so each names a distance (20: about 11 cm, 8: about 18 cm).
+  Under the hardware-fitted response (``response="hardware"``, a real robot's curve) the
+  readings are first turned into the simulated reading at the distance they stand for, so a
+  threshold keeps its distance on every profile: it is calibrated per response curve.
 - priority (``priority="front"``): front, then the side whose strongest reading is higher,
   then both back sensors, back-left, back-right. Both side groups firing at once also counts
   as front: the robot is in a corridor or a corner and should not turn either way. With
@@ -27,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from marl_robobo.sim.geometry import IR_NAMES
-from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN
+from marl_robobo.sim.sensors import MIN_DISTANCE, SIM_EXPONENT, SIM_GAIN, simulated_equivalent
 from marl_robobo.sim.vision import Blob
 
 
@@ -72,22 +76,30 @@ class IRStates:
     back_right: tuple[str, ...] = ("BackR",)
     back_both: tuple[str, ...] = ("BackC",)
     priority: str = "front"  # or "stronger": see the module docstring
+    response: str = "simulation"  # the response curve the readings come from: "simulation" or "hardware"
     _groups: dict = field(init=False, repr=False, compare=False)
 
     GROUPS = ("front", "left", "right", "back_left", "back_right", "back_both")
     PRIORITIES = ("front", "stronger")
+    RESPONSES = ("simulation", "hardware")
 
     def __post_init__(self) -> None:
         if self.priority not in self.PRIORITIES:
             raise ValueError(f"IR state priority must be one of {list(self.PRIORITIES)}, got {self.priority!r}")
+        if self.response not in self.RESPONSES:
+            raise ValueError(f"IR response must be one of {list(self.RESPONSES)}, got {self.response!r}")
         object.__setattr__(self, "_groups", {k: _indices(getattr(self, k)) for k in self.GROUPS})
 
+    def calibrated(self, readings: np.ndarray) -> list[float]:
+        """The readings in simulated-response units, where the thresholds are set."""
+        return (simulated_equivalent(readings) if self.response == "hardware" else readings).tolist()
+
     def strongest_by_group(self, readings: np.ndarray) -> dict[str, float]:
-        """The highest reading of each group's sensors (0 for an empty group).
+        """The highest calibrated reading of each group's sensors (0 for an empty group).
 
         Plain Python on purpose: for eight numbers it is several times faster than NumPy.
         """
-        values = readings.tolist()
+        values = self.calibrated(readings)
         out = {}
         for name, indices in self._groups.items():
             best = 0.0
@@ -104,7 +116,7 @@ class IRStates:
     def classify(self, readings: np.ndarray) -> Obstacle:
         """The obstacle state of eight IR readings (in IR_NAMES order)."""
         t = self.threshold
-        if max(readings.tolist()) <= t:  # the usual case: nothing in range
+        if max(self.calibrated(readings)) <= t:  # the usual case: nothing in range
             return Obstacle.NONE
         g = self.strongest_by_group(readings)
         if self.priority == "stronger" and max(g["back_left"], g["back_right"], g["back_both"]) > max(
@@ -130,7 +142,7 @@ class IRStates:
         return Obstacle.NONE
 
     def near_maximum(self, readings: np.ndarray) -> bool:
-        return max(readings.tolist()) >= self.near_max
+        return max(self.calibrated(readings)) >= self.near_max
 
 
 @dataclass(frozen=True)

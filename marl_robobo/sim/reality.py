@@ -1,0 +1,337 @@
+"""Reality profiles: named, physical perturbations between the nominal simulator and a Robobo.
+
+A profile (a TOML file under ``scenarios/reality/``, parsed and validated like a scenario) says
+how a robot differs from the nominal simulator, in three sections:
+
+- ``[actuation]``: a gain per wheel, a command dead zone and saturation, random disturbance
+  force and torque on the body in every physics substep, command latency, control-period
+  jitter, and a blocking move that returns early (the real robot reports a timed move done
+  about 100 ms before its end, so the next command replaces it that much sooner);
+- ``[ir]``: the response curve, a gain and offset per sensor (a common value and a spread drawn
+  per episode), noise that grows with distance, the robot's reporting (a reading changes only
+  when the sensed value moves by more than ``band`` units, checked every ``status_period``),
+  dead and stuck sensors, integer readings; every reading is clipped to the largest the
+  response can give;
+- ``[camera]``: hue shift, saturation and exposure gain, blur, pixel noise, JPEG compression, a
+  frame some control steps old, dropped frames (the last one repeated) and a tilt offset.
+
+``nominal`` (every field at its default) changes nothing, and a world under it draws nothing
+more from its generator: it runs bit for bit as the plain simulator. Every draw of a profile
+(per-sensor gains, noise, disturbances, jitter, drops) comes from the world's generator.
+
+:class:`RealityRanges` is domain randomization: a range for any numeric field, one value drawn
+per episode from a generator the caller passes (an environment's own), the rest of the profile
+kept.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.scenario import Scenario, ScenarioError, builtin_dir, parse_record, read_toml
+
+
+def _bounded(default, low: float, high: float | None = None, strict: bool = False):
+    metadata = {"min": low, "strict": strict}
+    if high is not None:
+        metadata["max"] = high
+    return field(default=default, metadata=metadata)
+
+
+@dataclass(frozen=True)
+class ActuationReality:
+    """How wheel commands become motion on the robot."""
+
+    left_gain: float = _bounded(1.0, 0.0, 2.0)  # multiplier on the left wheel's speed
+    right_gain: float = _bounded(1.0, 0.0, 2.0)  # multiplier on the right wheel's speed
+    dead_zone: float = _bounded(0.0, 0.0, 100.0)  # command units: a wheel does not turn below this
+    saturation: float = _bounded(100.0, 0.0, 100.0, strict=True)  # command units: commands clip to +-this
+    force_std: float = _bounded(0.0, 0.0, 10.0)  # N, random force on the body per substep and axis
+    torque_std: float = _bounded(0.0, 0.0, 1.0)  # N m, random torque on the body per substep
+    latency: float = _bounded(0.0, 0.0, 1.0)  # s a new command takes effect late (in whole substeps)
+    period_jitter: float = _bounded(0.0, 0.0, 1.0)  # s: a control step lasts up to this longer or shorter
+    blocking_early: float = _bounded(0.0, 0.0, 1.0)  # s a blocking move ends early, its step that much shorter
+
+
+@dataclass(frozen=True)
+class IRReality:
+    """How the eight IR readings reach the controller."""
+
+    response: Literal["scenario", "simulation", "hardware"] = "scenario"  # the curve; "scenario" keeps its own
+    gain: float = _bounded(1.0, 0.0, 10.0)  # multiplier on every reading
+    gain_spread: float = _bounded(0.0, 0.0, 1.0)  # relative std of each sensor's gain, drawn per episode
+    offset: float = _bounded(0.0, -1000.0, 1000.0)  # reading units added to every reading
+    offset_spread: float = _bounded(0.0, 0.0, 1000.0)  # reading units, std of each sensor's offset per episode
+    noise_near: float = _bounded(0.0, 0.0, 1.0)  # relative noise std of a reading at contact
+    noise_far: float = _bounded(0.0, 0.0, 1.0)  # relative noise std at the range limit (and with nothing in range)
+    noise_abs: float = _bounded(0.0, 0.0, 1000.0)  # reading units, std of noise added to every reading
+    band: float = _bounded(0.0, 0.0, 1000.0)  # reading units: a reading is updated only when it moves by more
+    status_period: float = _bounded(0.0, 0.0, 10.0)  # s between IR statuses; 0: a fresh one every control step
+    dead: tuple[str, ...] = ()  # sensors that always read 0
+    stuck: tuple[str, ...] = ()  # sensors that hold their first reading of the episode
+    dead_probability: float = _bounded(0.0, 0.0, 1.0)  # chance per sensor and episode that it is dead
+    integer: bool = False  # readings are reported as integers, as the robot does
+
+
+@dataclass(frozen=True)
+class CameraReality:
+    """How the phone's frames reach the controller."""
+
+    hue_shift: float = _bounded(0.0, -90.0, 90.0)  # OpenCV hue units (2 degrees each), added modulo 180
+    saturation_gain: float = _bounded(1.0, 0.0, 10.0)  # multiplier on HSV saturation
+    exposure_gain: float = _bounded(1.0, 0.0, 10.0)  # multiplier on HSV value (brightness)
+    blur: float = _bounded(0.0, 0.0, 20.0)  # px, Gaussian blur sigma
+    pixel_noise: float = _bounded(0.0, 0.0, 255.0)  # std of Gaussian noise per pixel and channel, 0..255 scale
+    jpeg_quality: int = _bounded(0, 0, 100)  # 1..100: the frame goes through JPEG at this quality; 0: not
+    frame_delay: int = _bounded(0, 0, 50)  # control steps the delivered frame is old
+    drop_probability: float = _bounded(0.0, 0.0, 1.0)  # chance a frame is lost and the last one repeated
+    tilt_offset_deg: float = _bounded(0.0, -45.0, 45.0)  # degrees added to the camera's tilt
+
+
+@dataclass(frozen=True)
+class RealityProfile:
+    """A whole profile file."""
+
+    name: str = "nominal"
+    description: str = ""
+    actuation: ActuationReality = ActuationReality()
+    ir: IRReality = IRReality()
+    camera: CameraReality = CameraReality()
+    source: str = field(default="<memory>", compare=False)
+
+    SECTIONS = ("actuation", "ir", "camera")
+
+    @property
+    def is_nominal(self) -> bool:
+        return all(getattr(self, s) == type(getattr(self, s))() for s in self.SECTIONS)
+
+    def scenario_for(self, scenario: Scenario) -> Scenario:
+        """The scenario with this profile's IR response curve in place of its own."""
+        if self.ir.response in ("scenario", scenario.ir.response):
+            return scenario
+        return dataclasses.replace(scenario, ir=dataclasses.replace(scenario.ir, response=self.ir.response))
+
+    def values(self) -> dict[str, object]:
+        """Every field as ``section.field``: value."""
+        return {f"{s}.{k}": v for s in self.SECTIONS for k, v in dataclasses.asdict(getattr(self, s)).items()}
+
+
+NOMINAL = RealityProfile()
+
+
+def _check_profile(profile: RealityProfile) -> None:
+    for key in ("dead", "stuck"):
+        for i, name in enumerate(getattr(profile.ir, key)):
+            if name not in IR_NAMES:
+                raise ScenarioError(profile.source, f"ir.{key}[{i}]", "an IR sensor name: " + ", ".join(IR_NAMES), name)
+    if profile.camera.jpeg_quality < 0:
+        raise ScenarioError(profile.source, "camera.jpeg_quality", "0 (off) or a quality in 1..100", profile.camera.jpeg_quality)
+
+
+def parse_reality(text: str, source: str = "<memory>") -> RealityProfile:
+    """Parse and validate the TOML text of a reality profile."""
+    profile = dataclasses.replace(parse_record(RealityProfile, read_toml(text, source), source), source=source)
+    _check_profile(profile)
+    return profile
+
+
+def builtin_profiles() -> list[str]:
+    """Names of the reality profiles shipped with the library (``scenarios/reality/``)."""
+    return sorted(p.name[: -len(".toml")] for p in (builtin_dir() / "reality").iterdir() if p.name.endswith(".toml"))
+
+
+def load_reality(name_or_path: str | Path | RealityProfile | None) -> RealityProfile:
+    """A built-in profile by name, a profile file by path, or a profile as it is (None: nominal)."""
+    if name_or_path is None:
+        return NOMINAL
+    if isinstance(name_or_path, RealityProfile):
+        return name_or_path
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise FileNotFoundError(f"no reality profile file at {path}")
+        return parse_reality(path.read_text(), str(path))
+    candidate = builtin_dir() / "reality" / f"{name_or_path}.toml"
+    if not candidate.is_file():
+        raise KeyError(
+            f"no built-in reality profile named {str(name_or_path)!r}; choose one of {', '.join(builtin_profiles())} "
+            "or give the path of a .toml file"
+        )
+    return parse_reality(candidate.read_text(), f"reality/{name_or_path}.toml")
+
+
+# --------------------------------------------------------------------------- randomization
+
+
+@dataclass(frozen=True)
+class RealityRanges:
+    """Domain randomization: ``{"section.field": (low, high)}`` over a profile's numeric fields.
+
+    :meth:`draw` takes one value of each range, uniformly (integers inclusive of both ends),
+    in the order of the keys' names, from the generator it is given.
+    """
+
+    ranges: tuple[tuple[str, float, float], ...] = ()
+
+    @classmethod
+    def parse(cls, table: dict, source: str = "<memory>", prefix: str = "ranges") -> "RealityRanges":
+        """From a TOML-like table ``{section: {field: [low, high]}}``, every key and end checked."""
+        if not isinstance(table, dict):
+            raise ScenarioError(source, prefix, "a table of sections (actuation, ir, camera)", table)
+        records = {f.name: f.type for f in dataclasses.fields(RealityProfile) if f.name in RealityProfile.SECTIONS}
+        hints = typing.get_type_hints(RealityProfile)
+        out = []
+        for section, fields_ in table.items():
+            if section not in records:
+                raise ScenarioError(source, f"{prefix}.{section}", "a section: " + ", ".join(records))
+            record = hints[section]
+            numeric = {f.name for f in dataclasses.fields(record) if typing.get_type_hints(record)[f.name] in (int, float)}
+            if not isinstance(fields_, dict):
+                raise ScenarioError(source, f"{prefix}.{section}", "a table of [low, high] pairs", fields_)
+            for name, pair in fields_.items():
+                key = f"{prefix}.{section}.{name}"
+                if name not in numeric:
+                    raise ScenarioError(source, key, "a numeric field of the section: " + ", ".join(sorted(numeric)))
+                if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+                    raise ScenarioError(source, key, "a [low, high] pair", pair)
+                low, high = (getattr(parse_record(record, {name: v}, source, f"{prefix}.{section}"), name) for v in pair)
+                if low > high:
+                    raise ScenarioError(source, key, "low <= high", pair)
+                out.append((f"{section}.{name}", low, high))
+        return cls(tuple(sorted(out)))
+
+    def __bool__(self) -> bool:
+        return bool(self.ranges)
+
+    def draw(self, base: RealityProfile, rng: np.random.Generator) -> tuple[RealityProfile, dict[str, float]]:
+        """``base`` with one value drawn for every range, and the drawn values by key."""
+        drawn: dict[str, float] = {}
+        for key, low, high in self.ranges:
+            drawn[key] = int(rng.integers(low, high + 1)) if isinstance(low, int) else float(rng.uniform(low, high))
+        return with_values(base, drawn), drawn
+
+    def position(self, base: RealityProfile, profile: RealityProfile) -> str:
+        """Where ``profile`` lies against what training under these ranges around ``base`` saw:
+        ``"centre"`` (every value at its range's centre, or equal to the base where nothing is
+        ranged), ``"inside"`` (within every range), or ``"outside"``."""
+        ranged = {key: (low, high) for key, low, high in self.ranges}
+        at_centre = True
+        for key, value in profile.values().items():
+            if key in ranged:
+                low, high = ranged[key]
+                if not low <= value <= high:
+                    return "outside"
+                at_centre &= math.isclose(value, (low + high) / 2)
+            elif value != base.values()[key]:
+                return "outside"
+        return "centre" if at_centre else "inside"
+
+
+def with_values(profile: RealityProfile, values: dict[str, object]) -> RealityProfile:
+    """The profile with some ``section.field`` values replaced."""
+    sections: dict[str, dict] = {}
+    for key, value in values.items():
+        section, name = key.split(".", 1)
+        sections.setdefault(section, {})[name] = value
+    return dataclasses.replace(profile, **{s: dataclasses.replace(getattr(profile, s), **v) for s, v in sections.items()})
+
+
+# --------------------------------------------------------------------------- one episode of a profile
+
+
+class RealityEpisode:
+    """A profile brought to one episode of a world: the per-episode draws (sensor gains,
+    offsets, dead sensors) and the state the robot's reporting keeps (held IR readings, the
+    frame history). Made by :class:`~marl_robobo.sim.world.World` at every reset."""
+
+    def __init__(self, profile: RealityProfile, n_robots: int, rng: np.random.Generator, max_reading: float, ir_range: float):
+        self.profile, self.rng, self.max_reading, self.ir_range = profile, rng, max_reading, ir_range
+        ir, shape = profile.ir, (n_robots, len(IR_NAMES))
+        self.ir_gain = ir.gain * (1.0 + ir.gain_spread * rng.standard_normal(shape)) if ir.gain_spread else np.full(shape, ir.gain)
+        self.ir_gain = np.maximum(self.ir_gain, 0.0)
+        self.ir_offset = ir.offset + (ir.offset_spread * rng.standard_normal(shape) if ir.offset_spread else 0.0)
+        self.dead = np.zeros(shape, dtype=bool)
+        self.dead[:, [IR_NAMES.index(n) for n in ir.dead]] = True
+        if ir.dead_probability:
+            self.dead |= rng.random(shape) < ir.dead_probability
+        self.stuck = np.zeros(shape, dtype=bool)
+        self.stuck[:, [IR_NAMES.index(n) for n in ir.stuck]] = True
+        self._first_ir: np.ndarray | None = None
+        self._held_ir: np.ndarray | None = None
+        self._next_status = 0.0
+        self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
+        self._delivered: list[np.ndarray | None] = [None] * n_robots
+
+    # ------------------------------------------------------------------ IR
+
+    def ir(self, readings: np.ndarray, nearest: np.ndarray, time: float) -> np.ndarray:
+        """What the robots report, from the readings the response curve gives at ``time`` (s)."""
+        ir, rng = self.profile.ir, self.rng
+        values = readings * self.ir_gain + self.ir_offset
+        if ir.noise_near or ir.noise_far:
+            reach = np.minimum(np.where(np.isfinite(nearest), nearest, self.ir_range) / self.ir_range, 1.0)
+            relative = ir.noise_near + (ir.noise_far - ir.noise_near) * reach
+            values = values * (1.0 + relative * rng.standard_normal(values.shape))
+        if ir.noise_abs:
+            values = values + ir.noise_abs * rng.standard_normal(values.shape)
+        values[self.dead] = 0.0
+        if self._first_ir is None:
+            self._first_ir = values.copy()
+        values[self.stuck] = self._first_ir[self.stuck]
+        values = np.clip(values, 0.0, self.max_reading)
+        if ir.integer:
+            values = np.rint(values)
+        if not (ir.band or ir.status_period):
+            return values
+        if self._held_ir is None:  # the first status reports every reading
+            self._held_ir = values
+        elif time + 1e-9 >= self._next_status:
+            moved = np.abs(values - self._held_ir) > ir.band
+            self._held_ir = np.where(moved, values, self._held_ir)
+        if ir.status_period and time + 1e-9 >= self._next_status:
+            self._next_status = (math.floor(time / ir.status_period + 1e-9) + 1) * ir.status_period
+        return self._held_ir.copy()
+
+    # ------------------------------------------------------------------ camera
+
+    def frames(self, frames: np.ndarray) -> np.ndarray:
+        """What the robots' phones deliver, from the rendered frames of this control step."""
+        cam, rng = self.profile.camera, self.rng
+        out = np.empty_like(frames)
+        for i, frame in enumerate(frames):
+            frame = self._degrade(frame, cam, rng)
+            history = self._frames[i]
+            history.append(frame)
+            delivered = history[0]  # frame_delay steps old once the history is full
+            if self._delivered[i] is not None and cam.drop_probability and rng.random() < cam.drop_probability:
+                delivered = self._delivered[i]
+            self._delivered[i] = delivered
+            out[i] = delivered
+        return out
+
+    @staticmethod
+    def _degrade(frame: np.ndarray, cam: CameraReality, rng: np.random.Generator) -> np.ndarray:
+        if cam.hue_shift or cam.saturation_gain != 1.0 or cam.exposure_gain != 1.0:
+            hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV).astype(np.float32)
+            hsv[..., 0] = np.mod(hsv[..., 0] + round(cam.hue_shift), 180.0)
+            hsv[..., 1] *= cam.saturation_gain
+            hsv[..., 2] *= cam.exposure_gain
+            frame = cv2.cvtColor(np.clip(hsv, 0, 255).astype(np.uint8), cv2.COLOR_HSV2BGR)
+        if cam.blur:
+            frame = cv2.GaussianBlur(frame, (0, 0), cam.blur)
+        if cam.pixel_noise:
+            frame = np.clip(frame + cam.pixel_noise * rng.standard_normal(frame.shape), 0, 255).astype(np.uint8)
+        if cam.jpeg_quality:
+            ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(cam.jpeg_quality)])
+            frame = cv2.imdecode(data, cv2.IMREAD_COLOR)
+        return frame
