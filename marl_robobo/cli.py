@@ -198,6 +198,55 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
 
 
 @main.command()
+@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--profile", "profiles", multiple=True, help="Reality profile (name or .toml); repeat for several. "
+              "Default: robobo_hardware and stress.")  # fmt: skip
+@click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Episodes per map and profile.")
+@click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: the protocol's evaluation steps.")
+@click.option("--seed", type=click.IntRange(0), default=1000, show_default=True)
+@click.option("--workers", type=click.IntRange(1), help="Processes to evaluate in. Default: one per core.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("transfer"), show_default=True)
+def transfer(runs, profiles, episodes, steps, seed, workers, out):
+    """Score finished runs' tables nominally and under reality profiles.
+
+    Every RUN folder (of `marl-robobo train`) is evaluated greedily on its protocol's
+    evaluation maps, nominally and under each profile, with the same episode seeds. Writes
+    OUT/transfer.csv (run, scenario, profile, measure, nominal, perturbed, retained share),
+    OUT/transfer_correlation.csv (Spearman's rank correlation of nominal and perturbed
+    scores across runs) and OUT/transfer.png.
+    """
+    from marl_robobo.analysis.plots import save_figure
+    from marl_robobo.analysis.transfer import plot_transfer
+    from marl_robobo.experiments.transfer import rank_correlations, summary, transfer as run
+    from marl_robobo.sim.reality import builtin_profiles
+
+    profiles = list(profiles) or ["robobo_hardware", "stress"]
+    _check_writable(out)
+    try:
+        table = run(list(runs), profiles, episodes, steps, seed, workers)
+    except (KeyError, FileNotFoundError, ValueError) as err:
+        known = ", ".join(builtin_profiles())
+        raise click.UsageError(f"{str(err).strip(chr(39) + chr(34))} (built-in profiles: {known})") from None
+    table.to_csv(out / "transfer.csv", index=False)
+    correlations = rank_correlations(table)
+    correlations.to_csv(out / "transfer_correlation.csv", index=False)
+    save_figure(plot_transfer(table), out / "transfer.png")
+    click.echo("median over runs:\n" + summary(table).to_string())
+    click.echo("rank correlation of nominal and perturbed scores across runs:\n" + correlations.round(2).to_string(index=False))
+    click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
+
+
+def _check_writable(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise click.BadParameter(f"cannot write to {folder}: {err.strerror}", param_hint="--out") from None
+
+
+@main.command()
 @click.argument("task", type=click.Choice(TASKS))
 @click.option("--table", "table_path", type=click.Path(exists=True, path_type=Path))
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)

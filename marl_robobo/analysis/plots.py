@@ -25,6 +25,13 @@ def load_runs(folder: str | Path, protocol: str | None = None) -> pd.DataFrame:
     return table if protocol is None else table[table.protocol == protocol].reset_index(drop=True)
 
 
+def save_figure(fig, path: Path) -> Path:
+    """Write a figure as an image and close it."""
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _restart_of_a_run(folder: Path) -> bool:
     return folder.name.startswith("restart") and (folder.parent / "metrics.csv").exists()
 

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure
+from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure, save_figure
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.experiments.runs import run_dir_name
 from marl_robobo.experiments.training import train
@@ -116,11 +116,7 @@ def reproduce(
 
 
 def _save(fig, path: Path, drawn: list[Path]) -> None:
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    drawn.append(path)
+    drawn.append(save_figure(fig, path))
 
 
 def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[str, list[Path]]:

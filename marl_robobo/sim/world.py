@@ -289,10 +289,6 @@ class World:
     def _run_substeps(self, substeps: int, pushes: np.ndarray | None = None) -> None:
         dt, space = self._dt, self.space
         for k in range(substeps):
-            if pushes is not None:
-                for robot, (fx, fy, torque) in zip(self.robots, pushes[k].tolist()):
-                    _cp.cpBodySetForce(robot._body_ptr, (fx, fy))
-                    _cp.cpBodySetTorque(robot._body_ptr, torque)
             # pymunk's Space.step wraps Chipmunk's with bookkeeping for bodies added since the
             # last step and for changes made inside callbacks. Only the first step of a fresh
             # space needs it (our callbacks only record, and food is removed between steps), so
@@ -302,10 +298,24 @@ class World:
                 self._fresh_space = False
             else:
                 _cp.cpSpaceStep(space._space, dt)
+            if pushes is not None:
+                self._slip(pushes[k])
             if self._pending_food:
                 for robot_index, food in self._pending_food:
                     self._eat(robot_index, food)
                 self._pending_food.clear()
+
+    def _slip(self, pushes: np.ndarray) -> None:
+        """Random pushes (force x, y in N, torque in N m) for one substep. The wheels' grip would
+        cancel a push under the traction limit in this rigid model; a real robot's wheels slip,
+        so each robot moves by what the push moves a free body in a substep (F dt^2 / m)."""
+        dt2 = self._dt * self._dt
+        for robot, (fx, fy, torque) in zip(self.robots, pushes.tolist()):
+            body = robot._body_ptr
+            position = _cp.cpBodyGetPosition(body)
+            mass, moment = _cp.cpBodyGetMass(body), _cp.cpBodyGetMoment(body)
+            _cp.cpBodySetPosition(body, (position.x + fx * dt2 / mass, position.y + fy * dt2 / mass))
+            _cp.cpBodySetAngle(body, _cp.cpBodyGetAngle(body) + torque * dt2 / moment)
 
     def _end_step(self, substeps: int) -> StepEvents:
         self.time += substeps * self._dt

@@ -1,0 +1,350 @@
+"""Reality profiles: each perturbation alone does what its name says, nominal changes nothing,
+same seed gives the same draws, and bad profiles are refused with the file and the key."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from marl_robobo.envs import ForagingEnv, ObstacleAvoidanceEnv
+from marl_robobo.sim import IR_NAMES, BlobDetector, ScenarioError, World, load_scenario
+from marl_robobo.sim.geometry import IR_SENSORS
+from marl_robobo.sim.reality import (
+    NOMINAL, ActuationReality, CameraReality, IRReality, RealityEpisode, RealityProfile, RealityRanges, builtin_profiles,
+    load_reality, parse_reality,
+)  # fmt: skip
+from marl_robobo.sim.sensors import max_reading
+
+FRONT_C = IR_NAMES.index("FrontC")
+
+
+def profile(**sections) -> RealityProfile:
+    records = {"actuation": ActuationReality, "ir": IRReality, "camera": CameraReality}
+    return RealityProfile(name="test", **{k: records[k](**v) for k, v in sections.items()})
+
+
+def lone_robot(make_scenario, reality=NOMINAL, x=0.4, y=1.0, heading=0.0, seed=0):
+    sc = make_scenario(robots=f'[[robots]]\nname = "r"\nstart = {{ x = {x}, y = {y}, heading_deg = {heading} }}')
+    world = World(sc, seed=seed, reality=reality)
+    world.reset()
+    return world
+
+
+def drive(world, left, right, steps):
+    world.set_wheels(0, left, right)
+    for _ in range(steps):
+        world.step()
+    return world.poses[0].copy()
+
+
+# --------------------------------------------------------------------------- nominal
+
+
+def test_nominal_profile_runs_bit_for_bit_as_the_plain_simulator():
+    plain, nominal = World(load_scenario("foraging"), seed=4), World(load_scenario("foraging"), seed=4, reality=load_reality("nominal"))
+    plain.reset(), nominal.reset()
+    commands = np.random.default_rng(0).integers(-100, 101, size=(300, 2))
+    for left, right in commands:
+        for world in (plain, nominal):
+            world.set_wheels(0, left, right)
+            world.step()
+        assert np.array_equal(plain.poses, nominal.poses)
+        assert np.array_equal(plain.ir().readings, nominal.ir().readings)
+    assert np.array_equal(plain.camera_frames(), nominal.camera_frames())
+    assert plain.rng.random() == nominal.rng.random()  # nominal drew nothing more
+
+
+def test_nominal_env_trajectory_is_unchanged():
+    runs = []
+    for reality in (None, "nominal"):
+        env = ObstacleAvoidanceEnv("oa_obstacles", reality=reality)
+        env.reset(seed=7)
+        runs.append([env.step(k % 6)[0] for k in range(200)] + [tuple(env.world.poses[0])])
+    assert runs[0] == runs[1]
+
+
+def test_builtin_profiles_load_and_only_nominal_is_nominal():
+    assert set(builtin_profiles()) >= {"nominal", "robobo_hardware", "stress"}
+    assert [load_reality(n).is_nominal for n in ("nominal", "robobo_hardware", "stress")] == [True, False, False]
+
+
+# --------------------------------------------------------------------------- actuation
+
+
+def test_a_weaker_left_wheel_curves_left_on_equal_commands(make_scenario):
+    heading = drive(lone_robot(make_scenario, profile(actuation={"left_gain": 0.8})), 60, 60, 10)[2]
+    assert math.degrees(heading) > 5.0  # counter-clockwise: to the left
+    assert abs(drive(lone_robot(make_scenario), 60, 60, 10)[2]) < 1e-9
+
+
+def test_the_dead_zone_stops_a_wheel_and_nothing_else(make_scenario):
+    dead = profile(actuation={"dead_zone": 15.0})
+    start = lone_robot(make_scenario, dead).poses[0].copy()
+    assert np.allclose(drive(lone_robot(make_scenario, dead), 10, 10, 5), start)
+    # Above the dead zone the robot drives as it does nominally.
+    assert np.allclose(drive(lone_robot(make_scenario, dead), 40, 40, 5), drive(lone_robot(make_scenario), 40, 40, 5))
+
+
+def test_saturation_caps_the_command(make_scenario):
+    capped = drive(lone_robot(make_scenario, profile(actuation={"saturation": 50.0})), 100, 100, 5)
+    assert np.allclose(capped, drive(lone_robot(make_scenario), 50, 50, 5))
+
+
+def test_latency_delays_a_command_by_its_substeps(make_scenario):
+    world = lone_robot(make_scenario)
+    dt, substeps = world.scenario.physics.dt, world.scenario.physics.substeps
+    late = lone_robot(make_scenario, profile(actuation={"latency": 2 * dt}))
+    late_pose = drive(late, 60, 60, 1)
+    world.set_wheels(0, 60, 60)
+    world.step(duration=(substeps - 2) * dt)  # the same command, for the substeps left after the delay
+    assert late_pose == pytest.approx(world.poses[0], abs=1e-9)
+    # The next step's command is late too: the first command goes on for two substeps.
+    late.set_wheels(0, 0, 0)
+    late.step()
+    assert late.poses[0, 0] > late_pose[0] + 0.005
+
+
+def test_a_blocking_move_that_ends_early_shortens_the_step(make_scenario):
+    world = lone_robot(make_scenario, profile(actuation={"blocking_early": 0.1}))
+    nominal = lone_robot(make_scenario)
+    short, full = drive(world, 60, 60, 1)[0] - 0.4, drive(nominal, 60, 60, 1)[0] - 0.4
+    assert world.time == pytest.approx(nominal.time - 3 * nominal.scenario.physics.dt)
+    assert 0.3 * full < short < 0.7 * full
+
+
+def test_disturbance_forces_move_the_robot_reproducibly(make_scenario):
+    pushed = profile(actuation={"force_std": 1.0, "torque_std": 0.05})
+    a, b = (drive(lone_robot(make_scenario, pushed, seed=3), 0, 0, 20) for _ in range(2))
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, lone_robot(make_scenario).poses[0], atol=1e-4)
+
+
+def test_period_jitter_varies_the_step_length(make_scenario):
+    world = lone_robot(make_scenario, profile(actuation={"period_jitter": 0.04}))
+    lengths = set()
+    for _ in range(30):
+        before = world.time
+        world.step()
+        lengths.add(round((world.time - before) / world.scenario.physics.dt))
+    assert lengths == {5, 6, 7}
+
+
+# --------------------------------------------------------------------------- IR
+
+
+def facing_wall(make_scenario, gap, reality=NOMINAL):
+    return lone_robot(make_scenario, reality, x=2.0 - gap - IR_SENSORS[FRONT_C].x)
+
+
+def test_the_band_holds_a_reading_until_it_moves_by_more_than_it():
+    episode = RealityEpisode(profile(ir={"band": 15.0}), 1, np.random.default_rng(0), 1000.0, 0.2)
+    reported = []
+    for value in (100.0, 110.0, 114.0, 116.0, 104.0, 100.0):
+        readings = np.full((1, 8), value)
+        reported.append(episode.ir(readings, np.full((1, 8), 0.05), 0.0)[0, 0])
+    assert reported == [100.0, 100.0, 100.0, 116.0, 116.0, 100.0]
+
+
+def test_the_band_holds_readings_in_the_world(make_scenario):
+    world = facing_wall(make_scenario, 0.12, profile(ir={"band": 15.0}))
+    first = world.ir().readings[0, FRONT_C]
+    world.set_wheels(0, 10, 10)
+    held = []
+    while world.poses[0, 0] < 2.0 - 0.06 - IR_SENSORS[FRONT_C].x:
+        world.step()
+        held.append(world.ir().readings[0, FRONT_C])
+    changes = np.flatnonzero(np.diff([first, *held]))
+    assert len(changes) >= 2  # it does update, in jumps of more than 15
+    assert all(abs(b - a) > 15 for a, b in zip([first, *held][:-1], [first, *held][1:]) if a != b)
+
+
+def test_a_status_period_longer_than_a_step_reports_stale_readings(make_scenario):
+    world = facing_wall(make_scenario, 0.15, profile(ir={"status_period": 0.4}))
+    world.set_wheels(0, 20, 20)
+    readings = []
+    for _ in range(6):
+        world.step()
+        readings.append(world.ir().readings[0, FRONT_C])
+    # Statuses at 0.4 s and 0.8 s: the readings of the steps between them are the last status's.
+    assert readings[1] == readings[2] and readings[3] == readings[4] and readings[0] < readings[1] < readings[3]
+
+
+def test_gain_offset_dead_and_stuck_sensors(make_scenario):
+    nominal = facing_wall(make_scenario, 0.05).ir().readings[0]
+    gained = facing_wall(make_scenario, 0.05, profile(ir={"gain": 0.5, "offset": 3.0})).ir().readings[0]
+    assert gained == pytest.approx(0.5 * nominal + 3.0)
+    world = facing_wall(make_scenario, 0.15, profile(ir={"dead": ["FrontC"], "stuck": ["BackC"]}))
+    first = world.ir().readings[0].copy()
+    drive(world, 30, 30, 3)
+    assert first[FRONT_C] == 0.0 and world.ir().readings[0, FRONT_C] == 0.0
+    assert world.ir().readings[0, IR_NAMES.index("BackC")] == first[IR_NAMES.index("BackC")]
+
+
+def test_noise_grows_with_distance_and_readings_stay_within_the_largest(make_scenario):
+    noisy = profile(ir={"noise_near": 0.005, "noise_far": 0.05})
+    spread = {}
+    for gap in (0.02, 0.15):
+        world = facing_wall(make_scenario, gap, noisy)
+        values = []
+        for _ in range(200):
+            world._invalidate()
+            values.append(world.ir().readings[0, FRONT_C])
+        spread[gap] = np.std(values) / np.mean(values)
+    assert spread[0.02] < 0.01 < spread[0.15]
+    loud = facing_wall(make_scenario, 0.0105, profile(ir={"noise_abs": 200.0}))
+    for _ in range(50):
+        loud._invalidate()
+        assert loud.ir().readings.max() <= max_reading(loud.scenario.ir)
+        assert loud.ir().readings.min() >= 0.0
+
+
+def test_scenario_noise_is_clipped_to_the_largest_reading(make_scenario):
+    sc = make_scenario("[ir]\nnoise_std = 300.0", robots='[[robots]]\nname = "r"\nstart = { x = 1.8997, y = 1.0 }')
+    world = World(sc, seed=0)
+    world.reset()
+    assert world.ir().readings.max() <= max_reading(sc.ir)
+
+
+@pytest.mark.parametrize("response", ["simulation", "hardware"])
+def test_a_threshold_keeps_its_distance_on_either_response_curve(make_scenario, response):
+    reality = profile(ir={"response": response})
+    env_for = lambda gap: ObstacleAvoidanceEnv(  # noqa: E731
+        make_scenario(robots=f'[[robots]]\nname = "r"\nstart = {{ x = {2.0 - gap - IR_SENSORS[FRONT_C].x}, y = 1.0 }}'),
+        ir_threshold=16.0, reality=reality,
+    )
+    # 16 in simulated-response units is about 12.5 cm.
+    assert env_for(0.10).reset(seed=0)[1]["state_name"] == "object_front"
+    assert env_for(0.15).reset(seed=0)[1]["state_name"] == "nothing"
+
+
+# --------------------------------------------------------------------------- camera
+
+
+def green_blob(frame):
+    return BlobDetector(("green",)).detect(frame)["green"]
+
+
+def facing_food(make_scenario, reality=NOMINAL):
+    sc = make_scenario("[food]\ncount = 1\nradius = 0.06\nheight = 0.1\nclearance = 0.0",
+                       robots='[[robots]]\nname = "r"')  # fmt: skip
+    world = World(sc, seed=1, reality=reality)
+    world.reset()
+    fx, fy = world.food_positions[0]
+    # Stand the robot 0.5 m from the item, facing it (a random free pose was drawn; move it).
+    body = world.robots[0].body
+    angle = math.atan2(1.0 - fy, 1.0 - fx)
+    body.position = fx + 0.5 * math.cos(angle), fy + 0.5 * math.sin(angle)
+    body.angle = angle + math.pi
+    world.space.reindex_shapes_for_body(body)
+    world._invalidate()
+    return world
+
+
+def test_hue_shift_moves_green_out_of_its_band(make_scenario):
+    assert green_blob(facing_food(make_scenario).camera_frames()[0]) is not None
+    shifted = facing_food(make_scenario, profile(camera={"hue_shift": 35.0}))
+    assert green_blob(shifted.camera_frames()[0]) is None
+
+
+def test_jpeg_blurs_the_blob_a_little(make_scenario):
+    plain = facing_food(make_scenario).camera_frames()[0]
+    jpeg = facing_food(make_scenario, profile(camera={"jpeg_quality": 20})).camera_frames()[0]
+    assert not np.array_equal(plain, jpeg)
+    a, b = green_blob(plain), green_blob(jpeg)
+    assert b is not None and abs(a.cx - b.cx) < 2.0 and 0.6 < b.area / a.area < 1.4
+
+
+def test_exposure_darkens_and_delay_returns_an_old_frame(make_scenario):
+    plain = facing_food(make_scenario).camera_frames()[0]
+    dark = facing_food(make_scenario, profile(camera={"exposure_gain": 0.5})).camera_frames()[0]
+    assert dark.mean() < 0.6 * plain.mean()
+    world = facing_food(make_scenario, profile(camera={"frame_delay": 2}))
+    first = world.camera_frames()[0].copy()
+    world.set_wheels(0, 50, -50)
+    seen = []
+    for _ in range(3):
+        world.step()
+        seen.append(world.camera_frames()[0].copy())
+    assert np.array_equal(seen[0], first) and np.array_equal(seen[1], first) and not np.array_equal(seen[2], first)
+
+
+def test_a_tilt_offset_moves_the_horizon(make_scenario):
+    level = facing_food(make_scenario).camera.background
+    tilted = facing_food(make_scenario, profile(camera={"tilt_offset_deg": 10.0})).camera.background
+    assert not np.array_equal(level, tilted)
+
+
+# --------------------------------------------------------------------------- randomization
+
+
+RANGES = {"actuation": {"left_gain": [0.85, 1.0], "latency": [0.0, 0.06]}, "camera": {"jpeg_quality": [40, 95]}}
+
+
+def test_same_seed_same_draws_and_the_draws_are_in_info():
+    draws = []
+    for seed in (5, 5, 6):
+        env = ForagingEnv(reality_ranges=RANGES)
+        _, info = env.reset(seed=seed)
+        trajectory = [env.step(k % 6)[0] for k in range(50)]
+        draws.append((info["reality"], trajectory))
+    assert draws[0] == draws[1] and draws[0][0] != draws[2][0]
+    drawn = draws[0][0]
+    assert 0.85 <= drawn["actuation.left_gain"] <= 1.0 and isinstance(drawn["camera.jpeg_quality"], int)
+
+
+def test_a_profile_against_training_ranges():
+    ranges = RealityRanges.parse({"actuation": {"left_gain": [0.9, 1.0]}})
+    at = lambda v: profile(actuation={"left_gain": v})  # noqa: E731
+    assert ranges.position(NOMINAL, at(0.95)) == "centre"
+    assert ranges.position(NOMINAL, at(0.92)) == "inside"
+    assert ranges.position(NOMINAL, at(0.8)) == "outside"
+    assert ranges.position(NOMINAL, load_reality("robobo_hardware")) == "outside"
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    "text, key, expected",
+    [
+        ("[actuation]\nwobble = 1.0", "actuation.wobble", "no such key"),
+        ('[actuation]\nleft_gain = "strong"', "actuation.left_gain", "a number"),
+        ("[actuation]\nsaturation = 0.0", "actuation.saturation", "a value > 0"),
+        ("[actuation]\nleft_gain = 3.0", "actuation.left_gain", "<= 2"),
+        ("[ir]\ndead = [\"FrontX\"]", "ir.dead[0]", "an IR sensor name"),
+        ('[ir]\nresponse = "magic"', "ir.response", "one of"),
+        ("[camera]\njpeg_quality = 101", "camera.jpeg_quality", "<= 100"),
+        ("[camera]\ndrop_probability = -0.1", "camera.drop_probability", ">= 0"),
+    ],
+)
+def test_bad_profiles_name_the_file_and_the_key(text, key, expected):
+    with pytest.raises(ScenarioError) as err:
+        parse_reality(text, "bad.toml")
+    assert err.value.source == "bad.toml" and err.value.key == key and expected in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "ranges, key, expected",
+    [
+        ({"wheels": {"left_gain": [0.9, 1.0]}}, "ranges.wheels", "a section"),
+        ({"actuation": {"colour": [0, 1]}}, "ranges.actuation.colour", "a numeric field"),
+        ({"actuation": {"left_gain": [1.0, 0.9]}}, "ranges.actuation.left_gain", "low <= high"),
+        ({"actuation": {"left_gain": 0.9}}, "ranges.actuation.left_gain", "a [low, high] pair"),
+        ({"actuation": {"left_gain": [0.9, 5.0]}}, "ranges.actuation.left_gain", "<= 2"),
+    ],
+)
+def test_bad_ranges_name_the_key(ranges, key, expected):
+    with pytest.raises(ScenarioError) as err:
+        RealityRanges.parse(ranges, "p.toml")
+    assert err.value.key == key and expected in str(err.value)
+
+
+def test_unknown_profile_names_the_choices():
+    with pytest.raises(KeyError, match="robobo_hardware"):
+        load_reality("robobo_hardwar")
+
+
+def test_a_latency_longer_than_a_step_is_refused(make_scenario):
+    with pytest.raises(ValueError, match="actuation.latency"):
+        lone_robot(make_scenario, profile(actuation={"latency": 0.3}))
