@@ -249,6 +249,25 @@ def with_values(profile: RealityProfile, values: dict[str, object]) -> RealityPr
 
 # --------------------------------------------------------------------------- one episode of a profile
 
+_NOISE_BANK = 16  # noise frames drawn per episode
+
+
+def _colour_luts(cam: CameraReality) -> np.ndarray | None:
+    """A (256, 1, 3) lookup table of the hue shift and the saturation and exposure gains, applied
+    to an HSV frame (OpenCV's 8-bit scale, hue 0..179); None when they change nothing."""
+    if not cam.hue_shift and cam.saturation_gain == 1.0 and cam.exposure_gain == 1.0:
+        return None
+    levels = np.arange(256, dtype=np.float64)
+    hue = np.where(levels < 180, np.mod(levels + round(cam.hue_shift), 180), levels)
+    channels = (hue, levels * cam.saturation_gain, levels * cam.exposure_gain)
+    return np.clip(np.stack(channels, axis=-1), 0, 255).astype(np.uint8).reshape(256, 1, 3)
+
+
+def _split_noise(noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed noise as the two uint8 frames to add and to subtract (OpenCV saturates both)."""
+    rounded = np.rint(np.clip(noise, -255, 255))
+    return np.maximum(rounded, 0).astype(np.uint8), np.maximum(-rounded, 0).astype(np.uint8)
+
 
 class RealityEpisode:
     """A profile brought to one episode of a world: the per-episode draws (sensor gains,
@@ -272,6 +291,8 @@ class RealityEpisode:
         self._next_status = 0.0
         self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
         self._delivered: list[np.ndarray | None] = [None] * n_robots
+        self._colour_luts = _colour_luts(profile.camera)
+        self._noise_bank: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     # ------------------------------------------------------------------ IR
 
@@ -310,7 +331,7 @@ class RealityEpisode:
         cam, rng = self.profile.camera, self.rng
         out = np.empty_like(frames)
         for i, frame in enumerate(frames):
-            frame = self._degrade(frame, cam, rng)
+            frame = self._degrade(frame)
             history = self._frames[i]
             history.append(frame)
             delivered = history[0]  # frame_delay steps old once the history is full
@@ -320,18 +341,20 @@ class RealityEpisode:
             out[i] = delivered
         return out
 
-    @staticmethod
-    def _degrade(frame: np.ndarray, cam: CameraReality, rng: np.random.Generator) -> np.ndarray:
-        if cam.hue_shift or cam.saturation_gain != 1.0 or cam.exposure_gain != 1.0:
-            hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV).astype(np.float32)
-            hsv[..., 0] = np.mod(hsv[..., 0] + round(cam.hue_shift), 180.0)
-            hsv[..., 1] *= cam.saturation_gain
-            hsv[..., 2] *= cam.exposure_gain
-            frame = cv2.cvtColor(np.clip(hsv, 0, 255).astype(np.uint8), cv2.COLOR_HSV2BGR)
+    def _degrade(self, frame: np.ndarray) -> np.ndarray:
+        cam = self.profile.camera
+        if self._colour_luts is not None:
+            hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
+            frame = cv2.cvtColor(cv2.LUT(hsv, self._colour_luts), cv2.COLOR_HSV2BGR)
         if cam.blur:
             frame = cv2.GaussianBlur(frame, (0, 0), cam.blur)
         if cam.pixel_noise:
-            frame = np.clip(frame + cam.pixel_noise * rng.standard_normal(frame.shape), 0, 255).astype(np.uint8)
+            # Gaussian noise, drawn per episode into a bank of frames, one picked at random per
+            # frame: fresh-looking noise at the cost of two saturating adds.
+            if self._noise_bank is None:
+                self._noise_bank = [_split_noise(cam.pixel_noise * self.rng.standard_normal(frame.shape)) for _ in range(_NOISE_BANK)]
+            up, down = self._noise_bank[int(self.rng.integers(_NOISE_BANK))]
+            frame = cv2.subtract(cv2.add(frame, up), down)
         if cam.jpeg_quality:
             ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(cam.jpeg_quality)])
             frame = cv2.imdecode(data, cv2.IMREAD_COLOR)
