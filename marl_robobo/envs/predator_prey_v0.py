@@ -87,7 +87,9 @@ class PredatorPreyEnv(ParallelEnv):
     ## Arguments
     ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_steps``,
     ``capture_reward``, ``collision_reward``, ``obstacle_reward``, ``prey_rewards``,
-    ``ir_threshold``, ``close_area``, ``render_mode``.
+    ``ir_threshold``, ``close_area``, ``render_mode``, ``reality`` (a reality profile, every robot
+    under it) and ``reality_ranges`` (domain randomization, one draw per episode, in every agent's
+    reset info as ``reality``), as in the single-robot environments.
     """
 
     metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array"], "render_fps": 5, "is_parallelizable": True}

@@ -203,7 +203,12 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ``"features"``), ``max_steps``, ``ir_threshold``, ``ir_priority`` (``"front"`` or
     ``"stronger"``), ``progress_reward``,
     ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
-    ``reverse_speed`` (the wheel command of ``backwards``, 60), ``render_mode`` (``"rgb_array"``).
+    ``reverse_speed`` (the wheel command of ``backwards``, 60), ``render_mode`` (``"rgb_array"``),
+    ``reality`` (a reality profile: a name in ``scenarios/reality/``, a path or a
+    :class:`~marl_robobo.sim.reality.RealityProfile`; nominal by default) and ``reality_ranges``
+    (domain randomization, ``{section: {field: [low, high]}}``: one draw per episode from the
+    env's generator, reported in the reset's ``info["reality"]``). ``ir_threshold`` is in
+    simulated-response units, a distance, and keeps it under a profile's hardware IR curve.
     """
 
     def __init__(
@@ -280,7 +285,8 @@ class ForagingEnv(RoboboTaskEnv):
 
     ## Arguments
     ``scenario`` (default ``"foraging"``), ``observation``, ``max_steps``, ``ir_threshold``,
-    ``food_reward``, ``close_area``, ``render_mode``.
+    ``food_reward``, ``close_area``, ``render_mode``, ``reality`` and ``reality_ranges`` (as in
+    :class:`ObstacleAvoidanceEnv`).
     """
 
     def __init__(
