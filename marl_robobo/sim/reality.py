@@ -4,8 +4,8 @@ A profile (a TOML file under ``scenarios/reality/``, parsed and validated like a
 how a robot differs from the nominal simulator, in three sections:
 
 - ``[actuation]``: a gain per wheel, a command dead zone and saturation, random disturbance
-  force and torque on the body in every physics substep (the robot slips by what each push
-  moves it in a substep), command latency, control-period
+  force and torque on the body in every physics substep (the robot slips by what the pushes
+  move it, added up over the control step), command latency, control-period
   jitter, and a blocking move that returns early (the real robot reports a timed move done
   about 100 ms before its end, so the next command replaces it that much sooner);
 - ``[ir]``: the response curve, a gain and offset per sensor (a common value and a spread drawn
@@ -286,6 +286,7 @@ class RealityEpisode:
             self.dead |= rng.random(shape) < ir.dead_probability
         self.stuck = np.zeros(shape, dtype=bool)
         self.stuck[:, [IR_NAMES.index(n) for n in ir.stuck]] = True
+        self._any_dead, self._any_stuck = bool(self.dead.any()), bool(self.stuck.any())
         self._first_ir: np.ndarray | None = None
         self._held_ir: np.ndarray | None = None
         self._next_status = 0.0
@@ -306,13 +307,15 @@ class RealityEpisode:
             values = values * (1.0 + relative * rng.standard_normal(values.shape))
         if ir.noise_abs:
             values = values + ir.noise_abs * rng.standard_normal(values.shape)
-        values[self.dead] = 0.0
-        if self._first_ir is None:
-            self._first_ir = values.copy()
-        values[self.stuck] = self._first_ir[self.stuck]
-        values = np.clip(values, 0.0, self.max_reading)
+        if self._any_dead:
+            values[self.dead] = 0.0
+        if self._any_stuck:
+            if self._first_ir is None:
+                self._first_ir = values.copy()
+            values[self.stuck] = self._first_ir[self.stuck]
+        np.clip(values, 0.0, self.max_reading, out=values)
         if ir.integer:
-            values = np.rint(values)
+            np.rint(values, out=values)
         if not (ir.band or ir.status_period):
             return values
         if self._held_ir is None:  # the first status reports every reading

@@ -269,26 +269,23 @@ class World:
         if act.period_jitter:
             jitter = round(act.period_jitter / self._dt)
             substeps = max(1, substeps + int(rng.integers(-jitter, jitter + 1)))
-        pushes = None
-        if act.force_std or act.torque_std:
-            pushes = rng.standard_normal((substeps, len(self.robots), 3)) * (act.force_std, act.force_std, act.torque_std)
         new = [robot.motion for robot in self.robots]
         late = min(self._latency, substeps)
-        done = 0
         for phase, length in ((self._motions, late), (new, substeps - late)):
             if not length:
                 continue
             for robot, motion in zip(self.robots, phase):
                 robot.motion = motion
                 robot.aim()
-            self._run_substeps(length, None if pushes is None else pushes[done : done + length])
-            done += length
+            self._run_substeps(length)
         self._motions = new
+        if act.force_std or act.torque_std:
+            self._slip(substeps)
         return self._end_step(substeps)
 
-    def _run_substeps(self, substeps: int, pushes: np.ndarray | None = None) -> None:
+    def _run_substeps(self, substeps: int) -> None:
         dt, space = self._dt, self.space
-        for k in range(substeps):
+        for _ in range(substeps):
             # pymunk's Space.step wraps Chipmunk's with bookkeeping for bodies added since the
             # last step and for changes made inside callbacks. Only the first step of a fresh
             # space needs it (our callbacks only record, and food is removed between steps), so
@@ -298,19 +295,20 @@ class World:
                 self._fresh_space = False
             else:
                 _cp.cpSpaceStep(space._space, dt)
-            if pushes is not None:
-                self._slip(pushes[k])
             if self._pending_food:
                 for robot_index, food in self._pending_food:
                     self._eat(robot_index, food)
                 self._pending_food.clear()
 
-    def _slip(self, pushes: np.ndarray) -> None:
-        """Random pushes (force x, y in N, torque in N m) for one substep. The wheels' grip would
-        cancel a push under the traction limit in this rigid model; a real robot's wheels slip,
-        so each robot moves by what the push moves a free body in a substep (F dt^2 / m)."""
-        dt2 = self._dt * self._dt
-        for robot, (fx, fy, torque) in zip(self.robots, pushes.tolist()):
+    def _slip(self, substeps: int) -> None:
+        """Random pushes on every robot, independent in each substep: force x, y (N, std
+        ``force_std``) and torque (N m, std ``torque_std``). The wheels' grip would cancel a push
+        under the traction limit in this rigid model; a real robot's wheels slip, so each push
+        moves the robot by what it moves a free body in a substep (F dt^2 / m). The step's
+        pushes add up to one normal draw with sqrt(substeps) times the std, taken at its end."""
+        act, dt2 = self.reality.actuation, self._dt * self._dt
+        spread = np.sqrt(substeps) * np.array([act.force_std, act.force_std, act.torque_std])
+        for robot, (fx, fy, torque) in zip(self.robots, (self.rng.standard_normal((len(self.robots), 3)) * spread).tolist()):
             body = robot._body_ptr
             position = _cp.cpBodyGetPosition(body)
             mass, moment = _cp.cpBodyGetMass(body), _cp.cpBodyGetMoment(body)
