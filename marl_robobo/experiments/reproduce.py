@@ -3,7 +3,9 @@
 Runs every protocol of the chosen tasks for every seed, in parallel over the local cores;
 evaluates the greedy policies beside the baselines; redraws the paper's figures as learning
 curves averaged over seeds; saves a GIF of each trained agent; writes ``report.md``, the
-paper's claims beside what this run measured, with the learned greedy Q-tables.
+paper's claims beside what this run measured, with the learned greedy Q-tables. Its transfer
+section sets each task's best nominal-trained tables beside domain-randomized ones, scored
+nominally and under the ``robobo_hardware`` and ``stress`` reality profiles.
 """
 
 from __future__ import annotations
@@ -17,9 +19,12 @@ import pandas as pd
 from tqdm import tqdm
 
 from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure, save_figure
+from marl_robobo.analysis.transfer import plot_transfer
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.experiments.runs import run_dir_name
 from marl_robobo.experiments.training import train
+from marl_robobo.experiments.transfer import summary as summary_of_transfer
+from marl_robobo.experiments.transfer import transfer_run
 from marl_robobo.learning import QTable
 
 #: The paper's protocol of each task first, then the variants drawn beside it.
@@ -32,6 +37,13 @@ PROTOCOLS: dict[str, tuple[str, ...]] = {
 SHOWN: dict[str, str] = {
     "obstacle_avoidance": "obstacle_avoidance_refined", "foraging": "foraging_refined", "predator_prey": "predator_prey_capture",
 }
+
+#: Each task's domain-randomized protocol, whose tables the transfer section sets beside SHOWN's.
+RANDOMIZED: dict[str, str] = {
+    "obstacle_avoidance": "obstacle_avoidance_dr", "foraging": "foraging_dr", "predator_prey": "predator_prey_dr",
+}
+#: The reality profiles the transfer section scores every table under.
+TRANSFER_PROFILES = ("robobo_hardware", "stress")
 
 #: What the paper reports, per task (see the reference notes on the tasks).
 PAPER_CLAIMS: dict[str, str] = {
@@ -90,7 +102,7 @@ def reproduce(
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1
-    jobs = [(p, s) for task in tasks for p in PROTOCOLS[task] for s in range(seeds)]
+    jobs = [(p, s) for task in tasks for p in (*PROTOCOLS[task], RANDOMIZED[task]) for s in range(seeds)]
     runs: dict[str, list[tuple[int, str]]] = {}
     with ProcessPoolExecutor(workers) as pool:
         futures = [pool.submit(_train_job, p, s, str(out), epochs, steps) for p, s in jobs]
@@ -99,10 +111,15 @@ def reproduce(
             runs.setdefault(name, []).append((seed, run_dir))
         for name in runs:
             runs[name].sort()
-        futures = {pool.submit(_evaluate_job, name, runs[name], steps, episodes): name for name in runs}
+        evaluated = [p for task in tasks for p in PROTOCOLS[task]]
+        futures = {pool.submit(_evaluate_job, name, runs[name], steps, episodes): name for name in evaluated}
         evaluations = {}
         for future in tqdm(as_completed(futures), total=len(futures), desc="evaluating", unit="protocol", disable=not progress):
             evaluations[futures[future]] = future.result()
+        transfer_runs = [d for task in tasks for p in (SHOWN[task], RANDOMIZED[task]) for _, d in runs[p]]
+        futures = [pool.submit(transfer_run, d, list(TRANSFER_PROFILES), episodes or 3, steps) for d in transfer_runs]
+        transfers = pd.concat([f.result() for f in tqdm(futures, desc="transfer", unit="run", disable=not progress)])
+    transfers.to_csv(out / "transfer.csv", index=False)
 
     metrics = {}
     for task in tasks:
@@ -111,8 +128,10 @@ def reproduce(
         pd.concat([evaluations[p] for p in PROTOCOLS[task]]).to_csv(out / f"evaluation_{task}.csv", index=False)
 
     figures = _draw_figures(out / "figures", metrics, evaluations, tasks, progress)
+    for task in tasks:
+        figures[task].append(save_figure(plot_transfer(transfers[transfers.task == task]), out / "figures" / f"transfer_{task}.png"))
     gifs = _render_agents(out, runs, tasks, gif_steps)
-    return _write_report(out, tasks, metrics, evaluations, runs, figures, gifs)
+    return _write_report(out, tasks, metrics, evaluations, runs, figures, gifs, transfers)
 
 
 def _save(fig, path: Path, drawn: list[Path]) -> None:
@@ -237,7 +256,39 @@ def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
     return lines
 
 
-def _write_report(out: Path, tasks, metrics, evaluations, runs, figures, gifs) -> Path:
+def _transfer_section(transfers: pd.DataFrame, tasks) -> list[str]:
+    """Medians over seeds of each table's scores under each profile, with the verdict of the
+    targets: a randomized table keeps at least 80 % of its nominal performance under
+    ``robobo_hardware`` (obstacle avoidance: at most 2 crashes per 1000 steps on every map)."""
+    lines = [
+        "\n## Sim-to-real transfer\n",
+        f"Each table is evaluated greedily, nominally and under the reality profiles {', '.join(TRANSFER_PROFILES)} "
+        f"(`scenarios/reality/`), with the same episode seeds ({int(transfers.episodes.iloc[0])} episodes per map); "
+        "the randomized protocols train under ranges whose centre neither profile sits at. Medians over seeds; "
+        "`retained` is the share of nominal performance kept (for a measure where lower is better, nominal / "
+        "perturbed). Full table: `transfer.csv`; Spearman's rank correlation across runs is computed by "
+        "`marl-robobo transfer`.\n",
+    ]
+    for task in tasks:
+        table = transfers[transfers.task == task]
+        summary = summary_of_transfer(table).reset_index()
+        lines.append(f"**{task.replace('_', ' ').capitalize()}** (`{SHOWN[task]}` against `{RANDOMIZED[task]}`, "
+                     f"{table.groupby('protocol').run.nunique().min()} seeds each):\n")  # fmt: skip
+        lines.append(summary.to_markdown(index=False) + "\n")
+        hardware = table[(table.profile == "robobo_hardware") & (table.protocol == RANDOMIZED[task])]
+        if task == "obstacle_avoidance":
+            crashes = hardware[hardware.measure == "crashes_per_1000_steps"]
+            safe = crashes.groupby("run").perturbed.max() <= 2.0
+            lines.append(f"Under robobo_hardware, {int(safe.sum())} of {len(safe)} randomized tables crash at most "
+                         "2 times per 1000 steps on every map.\n")  # fmt: skip
+        else:
+            kept = hardware.groupby("measure").retained.median()
+            lines.append("Under robobo_hardware, the randomized tables keep a median of "
+                         + ", ".join(f"{v:.0%} of `{k}`" for k, v in kept.items()) + " (target: at least 80 %).\n")  # fmt: skip
+    return lines
+
+
+def _write_report(out: Path, tasks, metrics, evaluations, runs, figures, gifs, transfers) -> Path:
     lines = ["# Reproduction report\n", "Made by `marl-robobo reproduce`. Figures are in `figures/`, per-epoch tables in "
              "`metrics_<task>.csv`, greedy evaluations beside the baselines in `evaluation_<task>.csv`.\n"]  # fmt: skip
     for task in tasks:
@@ -253,6 +304,7 @@ def _write_report(out: Path, tasks, metrics, evaluations, runs, figures, gifs) -
                 table = QTable.load(path)
                 lines.append(f"Greedy Q-table of `{protocol}`, seed {seed}, `{path.stem}`:\n")
                 lines.append(_qtable_markdown(table))
+    lines.extend(_transfer_section(transfers, tasks))
     report = out / "report.md"
     report.write_text("\n".join(lines))
     return report

@@ -47,6 +47,18 @@ def test_metric_tables_are_tidy(results):
         assert (results / f"agent_{task}.gif").stat().st_size > 1000
 
 
+def test_transfer_sets_nominal_beside_randomized_tables(results):
+    table = pd.read_csv(results / "transfer.csv")
+    assert set(table.profile) == {"robobo_hardware", "stress"}
+    assert set(table.protocol) == {"obstacle_avoidance_refined", "obstacle_avoidance_dr", "foraging_refined", "foraging_dr",
+                                   "predator_prey_capture", "predator_prey_dr"}  # fmt: skip
+    assert table.groupby("protocol").seed.nunique().eq(2).all()
+    report = (results / "report.md").read_text()
+    assert "## Sim-to-real transfer" in report and "randomized tables crash at most 2 times" in report
+    for task in ("obstacle_avoidance", "foraging", "predator_prey"):
+        assert (results / "figures" / f"transfer_{task}.png").stat().st_size > 10_000
+
+
 def test_report_names_every_task_with_its_claims_and_tables(results):
     report = (results / "report.md").read_text()
     for heading in ("Obstacle avoidance", "Foraging", "Predator prey"):
