@@ -3,6 +3,8 @@ settings of a scenario, and the feature-vector observation."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from marl_robobo.sim.geometry import IR_NAMES
@@ -55,6 +57,21 @@ def draw_reality(world, profile: RealityProfile, ranges: RealityRanges, rng) -> 
     drawn_profile, drawn = ranges.draw(profile, rng)
     world.set_reality(drawn_profile)
     return drawn
+
+
+def controller_record(actions, ir: IRStates, blobs=None, detector=None) -> dict:
+    """What a script without this library needs to run a table: each action's wheel commands
+    (and whether it spins in place half of the time), and the perception settings."""
+    record = {
+        "actions": {a.name: {"left": a.left, "right": a.right, "spin": a.spin} for a in actions},
+        "ir": {f.name: getattr(ir, f.name) for f in dataclasses.fields(ir) if f.init},
+        "ir_order": list(IR_NAMES),
+    }
+    if blobs is not None:
+        record["blobs"] = dataclasses.asdict(blobs)
+    if detector is not None:
+        record["colours"] = {t.name: dataclasses.asdict(t) for t in detector.thresholds}
+    return record
 
 
 def feature_space_high(scenario: Scenario, with_blob: bool) -> np.ndarray:

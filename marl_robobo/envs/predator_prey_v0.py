@@ -21,7 +21,9 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from marl_robobo.tasks.controllers import scripted
-from marl_robobo.envs.common import check_modes, draw_reality, feature_space_high, features, ir_states, reality_options
+from marl_robobo.envs.common import (
+    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options,
+)  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.scenario import Scenario
@@ -179,6 +181,11 @@ class PredatorPreyEnv(ParallelEnv):
         """The task name and state labels of an agent's Q-table."""
         role = self._role(self.robot_of[agent])
         return f"predator_prey.{role}", self._state_names(self.robot_of[agent])
+
+    def controller_record(self, agent: str) -> dict:
+        """An agent's action wheel commands and perception settings, for its table's file."""
+        robot = self.robot_of[agent]
+        return controller_record(self.task.actions, self.task.ir, self.task.blobs, self._detector_of[robot])
 
     def _state_names(self, robot: int):
         return self.task.predator_states if self._role(robot) == "predator" else self.task.prey_states

@@ -9,7 +9,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from marl_robobo.envs.common import check_modes, draw_reality, feature_space_high, features, ir_states, reality_options
+from marl_robobo.envs.common import (
+    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options,
+)  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.reality import load_reality
 from marl_robobo.sim.render import compose
@@ -133,6 +135,10 @@ class RoboboTaskEnv(gym.Env):
         if self.render_mode == "rgb_array":
             return compose(self.world, self.render_size)
         return None
+
+    def controller_record(self) -> dict:
+        """Each action's wheel commands and the perception settings, for the table's file."""
+        return controller_record(self.task.actions, self.task.ir, getattr(self.task, "blobs", None), self.detector)
 
 
 class ObstacleAvoidanceEnv(RoboboTaskEnv):

@@ -38,10 +38,12 @@ def make_agent(protocol: Protocol, task: str, states, actions, table: QTable | N
     return cls(table, spec.alpha, spec.gamma, spec.update_rule)
 
 
-def table_metadata(protocol: Protocol, seed: int, epochs: int) -> dict:
+def table_metadata(protocol: Protocol, seed: int, epochs: int, env, agent: str = SINGLE) -> dict:
     """What a saved table says of its training. The env options travel with it, since evaluating
-    it elsewhere needs the same world; the randomization it trained under, where it had one."""
-    metadata = {"protocol": protocol.name, "seed": seed, "epochs": epochs, "env": dict(protocol.env)}
+    it elsewhere needs the same world; the randomization it trained under, where it had one;
+    and each action's wheel commands and the perception settings, for a script on a robot."""
+    controller = env.controller_record() if agent == SINGLE else env.controller_record(agent)
+    metadata = {"protocol": protocol.name, "seed": seed, "epochs": epochs, "env": dict(protocol.env), "controller": controller}
     if protocol.randomization.active:
         metadata["randomization"] = jsonable(dataclasses.asdict(protocol.randomization))
     return metadata
@@ -116,7 +118,7 @@ def train(
         else:
             rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
         for name, learner in learners.items():
-            learner.table.metadata.update(table_metadata(protocol, seed, epoch + 1))
+            learner.table.metadata.update(table_metadata(protocol, seed, epoch + 1, env, name))
             learner.table.save(table_file(run, name))
         write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
         write_json_atomic(run.checkpoint, {"completed_epochs": epoch + 1, "agents": list(learners)})
@@ -160,7 +162,7 @@ def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progres
                file=sys.stderr, leave=False)  # fmt: skip
     table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar)
     bar.close()
-    table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs))
+    table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0]))
     table.save(run.table)
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
     write_json_atomic(run.checkpoint, {"completed_epochs": protocol.total_epochs, "agents": [SINGLE], "refined": True})

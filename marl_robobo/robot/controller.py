@@ -1,0 +1,62 @@
+"""A saved table's greedy policy on what a robot senses: the one controller path.
+
+Readings and frame become a state through the environment's own perception code (the task's
+``state``: IR groups, thresholds and priority, blob detection and its settings) with the
+options the table was trained with; the state's greedy action becomes wheel commands through
+the same :func:`~marl_robobo.tasks.actions.wheel_commands` the environment steps with. The
+simulator, the fake robot and a real Robobo all run this code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import numpy as np
+
+from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
+from marl_robobo.learning import QTable, greedy_action
+from marl_robobo.sim.reality import RealityProfile, load_reality
+from marl_robobo.tasks.actions import wheel_commands
+
+_ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
+
+
+class Decision(NamedTuple):
+    state: int
+    state_name: str
+    action: str
+    left: int  # wheel commands, -100..100
+    right: int
+
+
+class TableController:
+    """The greedy policy of a single-robot task's table, from raw readings and a BGR frame.
+
+    ``response`` is the IR curve the readings come from (``"hardware"`` for a real Robobo, or
+    a profile's): thresholds keep their trained distances on it.
+    """
+
+    def __init__(self, table: QTable, response: str = "hardware", seed: int = 0):
+        if table.task not in _ENVS:
+            raise ValueError(f"deploy runs the single-robot tasks {sorted(_ENVS)}; this table is for {table.task!r}")
+        reality = dataclasses.replace(load_reality("nominal"), ir=dataclasses.replace(RealityProfile().ir, response=response))
+        env = _ENVS[table.task](reality=reality, **table.metadata.get("env", {}))
+        table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
+        self.table, self.task, self.detector = table, env.task, env.detector
+        self.rng = np.random.default_rng(seed)
+        self.memory: dict = {}
+
+    @property
+    def needs_camera(self) -> bool:
+        return self.task.needs_camera
+
+    def decide(self, readings, frame: np.ndarray | None = None) -> Decision:
+        """The state, action and wheel commands for eight readings (IR_NAMES order) and a frame."""
+        blob = None
+        if self.detector is not None and frame is not None:
+            blob = self.detector.detect(frame)[self.task.colour]
+        state = self.task.state(np.asarray(readings, dtype=float), blob, self.memory)
+        action = self.task.actions[greedy_action(self.table.values[state], self.rng)]
+        left, right = wheel_commands(action, self.rng)
+        return Decision(state, self.task.states[state], action.name, int(left), int(right))
