@@ -1,0 +1,313 @@
+"""A fake Robobo: the robot's remote protocol served by a simulated world, for tests and dry runs.
+
+:class:`FakeRobobo` is an asyncio WebSocket server (the ``websockets`` package) that answers as
+the Robobo app does (see :mod:`marl_robobo.robot.wire`): the ``PASSWORD:`` handshake, MOVE and
+MOVE-BLOCKING (UNLOCK-MOVE 100 ms before the move ends), RESET-WHEELS, SET-SENSOR-FREQUENCY,
+IRS statuses at the status period, sent only when some reading moved by more than 15 (then all
+eight), WHEELS statuses, and the JPEG video stream after START-STREAM. A world under a reality
+profile (``robobo_hardware`` by default) drives it, on a real-time clock or ``speed`` times
+faster. The profile's timing and reporting fields (latency, jitter, blocking moves, IR band and
+status period, frame delay, JPEG) are left out there: the server's own clock, the link and the
+protocol provide them.
+
+Faults can be injected: the link dropped after some seconds (the server then stops listening,
+as a robot gone from the network), IR statuses or frames stopped, every reply delayed.
+
+It binds to 127.0.0.1 on free ports by default, runs in a thread of its own, and stops with
+:meth:`stop` (or at the end of a ``with`` block).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import json
+import math
+import socket
+import threading
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from marl_robobo.robot import wire
+from marl_robobo.sim import World, load_scenario
+from marl_robobo.sim.reality import load_reality
+from marl_robobo.sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults to inject, in seconds of wall clock after the first client connects."""
+
+    drop_after: float | None = None  # close every link and stop listening
+    stop_irs_after: float | None = None  # send no more IRS statuses
+    stop_frames_after: float | None = None  # send no more video frames
+    reply_delay: float = 0.0  # s each command waits before it takes effect
+
+
+def _pair_free(host: str, port: int) -> bool:
+    try:
+        with socket.socket() as a, socket.socket() as b:
+            a.bind((host, port))
+            b.bind((host, port + wire.VIDEO_OFFSET))
+        return True
+    except OSError:
+        return False
+
+
+def free_port_pair(host: str = "127.0.0.1") -> int:
+    """A port P such that P and P + 1 are both free (control and video)."""
+    for _ in range(100):
+        with socket.socket() as probe:
+            probe.bind((host, 0))
+            port = probe.getsockname()[1]
+        if _pair_free(host, port):
+            return port
+    raise OSError("no two consecutive free ports found")
+
+
+def free_robot_id(host: str = "127.0.0.1", first: int = 1) -> int:
+    """A robot id whose two ports (40404 + 10 k and the next) are free: clients that compute
+    the port from the id, as robobopy does, can then reach a fake robot."""
+    for robot_id in range(first, 2500):
+        if _pair_free(host, wire.control_port(robot_id)):
+            return robot_id
+    raise OSError("no free robot id found")
+
+
+def _hardware_only(profile):
+    """The profile without what the server's clock and protocol provide themselves."""
+    act = dataclasses.replace(profile.actuation, latency=0.0, period_jitter=0.0, blocking_early=0.0)
+    ir = dataclasses.replace(profile.ir, band=0.0, status_period=0.0)
+    camera = dataclasses.replace(profile.camera, jpeg_quality=0, frame_delay=0, drop_probability=0.0)
+    return dataclasses.replace(profile, actuation=act, ir=ir, camera=camera)
+
+
+class FakeRobobo:
+    """A simulated Robobo behind the robot's own protocol. ``port`` 0 picks free ports (see
+    :attr:`port` and :attr:`video_port` once started); ``robot_id`` k uses the robot's ports."""
+
+    def __init__(
+        self, scenario: str | Scenario = "oa_obstacles", profile: str = "robobo_hardware", host: str = "127.0.0.1",
+        port: int | None = 0, robot_id: int | None = None, speed: float = 1.0, seed: int = 0, faults: Faults = Faults(),
+        password: str = "", fps: float = 10.0,
+    ):  # fmt: skip
+        if speed <= 0 or not math.isfinite(speed):
+            raise ValueError(f"speed must be a positive number, got {speed!r}")
+        self.profile = load_reality(profile)
+        scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        self.world = World(scenario, seed=seed, reality=_hardware_only(self.profile))
+        self.world.reset()
+        self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps
+        self.port = wire.control_port(robot_id) if robot_id is not None else (port or free_port_pair(host))
+        self.video_port = self.port + wire.VIDEO_OFFSET
+        self.jpeg_quality = self.profile.camera.jpeg_quality or 80
+        self.status_period = wire.STATUS_PERIODS["FAST"]  # the app's default
+        # What a test or a dry run reads back.
+        self.steps = self.crashes = 0
+        self.commands: list[tuple[float, int, int, float]] = []  # wall time, left, right, duration (s)
+        self.dropped_at: float | None = None  # wall time the link was dropped
+        self.stopped_at: float | None = None  # wall time the wheels last came to rest
+        self._command = (0, 0, 0.0)  # left, right, sim time it ends
+        self._unlocks: list[tuple[float, str]] = []
+        self._clients: set = set()
+        self._video: set = set()
+        self._streaming = False
+        self._sent_irs: np.ndarray | None = None
+        self._touching = False
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> "FakeRobobo":
+        self._thread = threading.Thread(target=self._run, name="fake-robobo", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(10.0) or self._error is not None:
+            raise RuntimeError(f"the fake Robobo did not start: {self._error}")
+        return self
+
+    def stop(self) -> None:
+        if self._thread is not None and self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._done.set)
+            self._thread.join(10.0)
+
+    def __enter__(self) -> "FakeRobobo":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def serve_forever(self) -> None:
+        """Run in the calling thread until interrupted (the ``fake-robobo`` command)."""
+        self._run()
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._main())
+        except BaseException as err:  # reported to start(); a thread must not die silently
+            self._error = err
+            self._ready.set()
+            if threading.current_thread() is threading.main_thread():
+                raise
+
+    async def _main(self) -> None:
+        from websockets.asyncio.server import serve
+
+        self._loop, self._done = asyncio.get_running_loop(), asyncio.Event()
+        self._first_client: float | None = None
+        async with serve(self._control, self.host, self.port) as server:
+            video = await asyncio.start_server(self._video_client, self.host, self.video_port)
+            self._server = server
+            self._ready.set()
+            ticker = asyncio.create_task(self._simulate())
+            await self._done.wait()
+            ticker.cancel()
+            video.close()
+            for writer in list(self._video):
+                writer.close()
+
+    # ------------------------------------------------------------------ the link
+
+    def _elapsed(self) -> float:
+        return 0.0 if self._first_client is None else time.monotonic() - self._first_client
+
+    async def _control(self, connection) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            hello = await asyncio.wait_for(connection.recv(), 5.0)
+        except (asyncio.TimeoutError, ConnectionClosed):
+            return
+        if not isinstance(hello, str) or not hello.startswith("PASSWORD:") or hello[len("PASSWORD:"):].strip() != self.password:
+            await connection.close(code=1008, reason="bad password")
+            return
+        if self._first_client is None:
+            self._first_client = time.monotonic()
+        self._clients.add(connection)
+        try:
+            async for message in connection:
+                if self.faults.reply_delay:
+                    await asyncio.sleep(self.faults.reply_delay)
+                self._handle(json.loads(message))
+        except ConnectionClosed:
+            pass
+        finally:
+            self._clients.discard(connection)
+
+    async def _video_client(self, reader, writer) -> None:
+        self._video.add(writer)
+        try:
+            await reader.read()  # until the client leaves
+        finally:
+            self._video.discard(writer)
+            writer.close()
+
+    def _handle(self, message: dict) -> None:
+        name, params = message.get("name"), message.get("parameters", {})
+        if name in ("MOVE", "MOVE-BLOCKING"):
+            left, right, duration = int(float(params["lspeed"])), int(float(params["rspeed"])), float(params["time"])
+            self.commands.append((time.monotonic(), left, right, duration))
+            self._command = (left, right, self.world.time + duration)
+            self.world.set_wheels(0, left, right)
+            if name == "MOVE-BLOCKING":
+                unlock = self.world.time + max(duration - wire.UNLOCK_EARLY, 0.0)
+                self._unlocks.append((unlock, str(params.get("blockid", message.get("id", "")))))
+        elif name == "RESET-WHEELS":
+            pass  # wheel positions are not kept between statuses here
+        elif name == "SET-SENSOR-FREQUENCY":
+            period = wire.STATUS_PERIODS.get(str(params.get("frequency")))
+            if period is not None:  # the app answers anything else with "Bad parameter" and keeps its period
+                self.status_period = period
+        elif name == "START-STREAM":
+            self._streaming = True
+        elif name == "STOP-STREAM":
+            self._streaming = False
+
+    def _broadcast(self, text: str) -> None:
+        for connection in list(self._clients):
+            asyncio.ensure_future(self._send(connection, text))
+
+    @staticmethod
+    async def _send(connection, text: str) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            await connection.send(text)
+        except ConnectionClosed:
+            pass
+
+    async def _drop(self) -> None:
+        self.dropped_at = time.monotonic()
+        self._server.close()  # gone from the network: no reconnection
+        for connection in list(self._clients):
+            connection.transport.abort()
+        for writer in list(self._video):
+            writer.transport.abort()
+
+    # ------------------------------------------------------------------ the robot
+
+    async def _simulate(self) -> None:
+        dt = self.world.scenario.physics.dt
+        start = time.monotonic()
+        next_status = next_frame = 0.0
+        while True:
+            target = (time.monotonic() - start) * self.speed
+            while self.world.time + dt <= target:
+                self._step(dt)
+            elapsed = self._elapsed()
+            faults = self.faults
+            if faults.drop_after is not None and self.dropped_at is None and self._first_client and elapsed >= faults.drop_after:
+                await self._drop()
+            if self.world.time >= next_status:
+                next_status = self.world.time + self.status_period
+                if faults.stop_irs_after is None or elapsed < faults.stop_irs_after:
+                    self._send_irs()
+                self._send_wheels()
+            if self._streaming and self.world.time >= next_frame:
+                next_frame = self.world.time + 1.0 / self.fps
+                if faults.stop_frames_after is None or elapsed < faults.stop_frames_after:
+                    self._send_frame()
+            await asyncio.sleep(dt / self.speed / 2)
+
+    def _step(self, dt: float) -> None:
+        left, right, until = self._command
+        if (left or right) and self.world.time >= until:
+            self._command = (0, 0, until)
+            self.world.set_wheels(0, 0, 0)
+            self.stopped_at = time.monotonic()
+        events = self.world.step(duration=dt)
+        self.steps += 1
+        touching = events.touched_solid(0)
+        self.crashes += touching and not self._touching
+        self._touching = touching
+        for unlock in [u for u in self._unlocks if u[0] <= self.world.time]:
+            self._unlocks.remove(unlock)
+            self._broadcast(wire.status("UNLOCK-MOVE", {"blockid": unlock[1]}))
+
+    def _send_irs(self) -> None:
+        readings = np.rint(self.world.ir().readings[0])
+        if self._sent_irs is None or np.abs(readings - self._sent_irs).max() > wire.IR_BAND:
+            self._sent_irs = readings
+            self._broadcast(wire.status("IRS", wire.irs_value(readings)))
+
+    def _send_wheels(self) -> None:
+        vl, vr = self.world.robots[0].wheel_speeds
+        self._broadcast(wire.status("WHEELS", {"wheelPosR": 0, "wheelPosL": 0, "wheelSpeedR": int(round(vr * 1000)),
+                                               "wheelSpeedL": int(round(vl * 1000))}))  # fmt: skip
+
+    def _send_frame(self) -> None:
+        if not self._video:
+            return
+        ok, jpeg = cv2.imencode(".jpg", self.world.camera_frame(0), [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+        packet = wire.pack_frame(jpeg.tobytes(), int(time.time() * 1000), 0, self.steps)
+        for writer in list(self._video):
+            writer.write(packet)
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """The simulated robot's pose (m, m, rad): what only the simulator knows."""
+        return tuple(float(v) for v in self.world.poses[0])
