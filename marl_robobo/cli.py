@@ -236,6 +236,119 @@ def transfer(runs, profiles, episodes, steps, seed, workers, out):
     click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
 
 
+@main.command("fake-robobo")
+@click.option("--scenario", default="oa_obstacles", show_default=True, help="Scenario name or .toml file the robot lives in.")
+@click.option("--profile", default="robobo_hardware", show_default=True, help="Reality profile of the simulated robot.")
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", type=click.IntRange(1, 65534), help="Control port (video on the next). Default: from --robot-id.")
+@click.option("--robot-id", type=click.IntRange(0), default=0, show_default=True, help="Robot k listens on 40404 + 10 k.")
+@click.option("--speed", type=click.FloatRange(0, min_open=True), default=1.0, show_default=True,
+              help="Simulated seconds per wall second.")  # fmt: skip
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--drop-after", type=click.FloatRange(0), help="Fault: drop the link after this many seconds.")
+@click.option("--stop-irs-after", type=click.FloatRange(0), help="Fault: stop IR statuses after this many seconds.")
+@click.option("--stop-frames-after", type=click.FloatRange(0), help="Fault: stop video frames after this many seconds.")
+@click.option("--reply-delay", type=click.FloatRange(0), default=0.0, help="Fault: delay every command by this many seconds.")
+def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after, stop_irs_after, stop_frames_after, reply_delay):
+    """Serve the Robobo remote protocol from a simulated robot, until Ctrl-C.
+
+    robobopy, RoboboSim clients and `marl-robobo deploy` talk to it as to a real Robobo:
+    WebSocket control on the port, the JPEG video stream on the next.
+    """
+    from marl_robobo.robot.fake import FakeRobobo, Faults
+
+    faults = Faults(drop_after, stop_irs_after, stop_frames_after, reply_delay)
+    try:
+        fake = FakeRobobo(_load(scenario), profile, host, port, None if port else robot_id, speed, seed, faults)
+    except (KeyError, FileNotFoundError, ValueError) as err:
+        raise click.BadParameter(str(err).strip("'\""), param_hint="--profile") from None
+    click.echo(f"fake Robobo ({fake.profile.name}) in {fake.world.scenario.name}: ws://{host}:{fake.port}, video on "
+               f"{fake.video_port}; Ctrl-C stops it")  # fmt: skip
+    try:
+        fake.serve_forever()
+    except KeyboardInterrupt:
+        click.echo(f"stopped after {fake.steps} physics steps, {fake.crashes} crashes")
+
+
+@main.command()
+@click.argument("table_or_run", type=click.Path(exists=True, path_type=Path))
+@click.option("--robot", required=True, help="HOST[:ROBOT_ID] of a Robobo, or sim:SCENARIO to start a fake one here.")
+@click.option("--steps", type=click.IntRange(1), default=1000, show_default=True, help="Control steps (0.2 s each).")
+@click.option("--log", "log_dir", type=click.Path(file_okay=False, path_type=Path), help="Write deploy.csv and summary.json here.")
+@click.option("--profile", default="robobo_hardware", show_default=True, help="With sim:SCENARIO, the fake robot's profile.")
+@click.option("--speed", type=click.FloatRange(0, min_open=True), default=1.0, show_default=True,
+              help="With sim:SCENARIO, the fake robot's simulated seconds per wall second.")  # fmt: skip
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
+    """Run a saved table's greedy policy on a Robobo, with a live display and a log.
+
+    TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train` (obstacle avoidance
+    or foraging). Only timed moves of two control periods are sent, so a robot whose link
+    drops stops by itself; stale data stops the wheels and ends the run; Ctrl-C stops the
+    motors before exiting.
+    """
+    import contextlib
+    import json
+
+    from marl_robobo.learning import QTable, QTableMismatch
+    from marl_robobo.robot.controller import TableController
+    from marl_robobo.robot.deploy import Deployment, Limits, StaleData
+    from marl_robobo.robot.real import RealRobobo, RobotLinkError
+
+    path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
+    try:
+        controller = TableController(QTable.load(path), seed=seed)
+    except (FileNotFoundError, QTableMismatch, ValueError) as err:
+        raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
+    host, _, rest = robot.partition(":")
+    with contextlib.ExitStack() as stack:
+        clock, fake = 1.0, None
+        if host == "sim":
+            from marl_robobo.robot.fake import FakeRobobo, free_robot_id
+
+            robot_id = free_robot_id()
+            fake = stack.enter_context(FakeRobobo(_load(rest or "oa_obstacles"), profile, robot_id=robot_id, speed=speed, seed=seed))
+            host, clock = "127.0.0.1", speed
+        else:
+            try:
+                robot_id = int(rest) if rest else 0
+            except ValueError:
+                raise click.BadParameter(f"expected HOST[:ROBOT_ID] with an integer id, got {robot!r}", param_hint="--robot") from None
+        if log_dir:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            link = RealRobobo(host, robot_id, camera=controller.needs_camera).connect()
+        except RobotLinkError as err:
+            raise click.ClickException(str(err)) from None
+        stack.callback(link.close)
+        run = Deployment(controller, link, log_dir / "deploy.csv" if log_dir else None, Limits(clock=clock))
+        bar = stack.enter_context(tqdm(total=steps, desc="deploy", unit="step"))
+
+        def display(deployment, row):
+            bar.set_postfix_str(f"{row['state']} -> {row['action']} ({row['left']}, {row['right']}); "
+                                f"IR {row['ir_age']:.2f} s, link {row['link_age']:.2f} s old")  # fmt: skip
+            bar.update()
+
+        code = 0
+        try:
+            run.run(steps, display)
+        except KeyboardInterrupt:
+            code = 130
+        except (StaleData, RobotLinkError):
+            code = 1
+        bar.close()
+        summary = run.summary
+        if fake is not None:
+            summary["simulated_crashes"] = fake.crashes
+            summary["crashes_per_1000_steps"] = 1000.0 * fake.crashes / max(run.steps, 1)
+            summary["last_wheel_command"] = list(fake.commands[-1][1:3]) if fake.commands else None
+        if log_dir:
+            (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        click.echo("\n".join(f"{k}: {v}" for k, v in summary.items()))
+    if code:
+        raise SystemExit(code)
+
+
 def _check_writable(folder: Path) -> None:
     try:
         folder.mkdir(parents=True, exist_ok=True)
