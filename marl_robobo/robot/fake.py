@@ -188,6 +188,7 @@ class FakeRobobo:
         if self._first_client is None:
             self._first_client = time.monotonic()
         self._clients.add(connection)
+        self._sent_irs = None  # a new client hears every reading at the next status
         try:
             async for message in connection:
                 if self.faults.reply_delay:

@@ -1,0 +1,5 @@
+"""``python -m marl_robobo``: the ``marl-robobo`` command."""
+
+from marl_robobo.cli import main
+
+main()

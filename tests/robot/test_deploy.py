@@ -1,0 +1,176 @@
+"""The robot side for real, with no hardware: robobopy's own client and our adapter against the
+fake Robobo, which speaks the robot's protocol from a simulated world; deploy's safety limits
+under injected faults. Every server binds to 127.0.0.1 on free ports and is stopped by the
+test that started it."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from marl_robobo.learning import QTable
+from marl_robobo.robot.controller import TableController
+from marl_robobo.robot.deploy import Deployment, Limits, StaleData
+from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
+from marl_robobo.robot.real import RealRobobo, RobotLinkError
+from marl_robobo.tasks.single import OA_STATES
+
+robobopy = pytest.importorskip("robobopy.Robobo")
+
+SPEED = 5.0  # the fake robot's clock: simulated seconds per wall second
+
+
+def turn_away_table(tmp_path) -> QTable:
+    """The hand-written table "turn away from an obstacle, otherwise forwards" (see the README),
+    saved with the options of obstacle_avoidance_dr."""
+    actions = ("forwards", "up_left", "up_right", "back_left", "back_right", "backwards")
+    best = {"object_front": "back_right", "object_left": "back_left", "object_right": "back_right",
+            "object_back_left": "forwards", "object_back_right": "forwards", "object_back_left_and_right": "forwards",
+            "nothing": "forwards"}  # fmt: skip
+    values = np.array([[1.0 if a == best[s] else 0.0 for a in actions] for s in OA_STATES])
+    env = {"ir_threshold": 16.0, "ir_priority": "stronger", "reverse_speed": 30}
+    table = QTable("obstacle_avoidance", OA_STATES, actions, values, metadata={"env": env})
+    table.save(tmp_path / "q_table.json")
+    return table
+
+
+def connect(fake: FakeRobobo, camera: bool = False) -> RealRobobo:
+    return RealRobobo("127.0.0.1", fake.robot_id_used, timeout=10.0, camera=camera).connect()
+
+
+@pytest.fixture
+def fake_factory():
+    started = []
+
+    def make(**kwargs) -> FakeRobobo:
+        robot_id = free_robot_id()
+        fake = FakeRobobo(kwargs.pop("scenario", "oa_obstacles"), robot_id=robot_id, speed=kwargs.pop("speed", SPEED), **kwargs)
+        fake.robot_id_used = robot_id
+        started.append(fake.start())
+        return fake
+
+    yield make
+    for fake in started:
+        fake.stop()
+
+
+def test_robobopys_own_client_connects_moves_and_reads(fake_factory):
+    from robobopy.utils.IR import IR
+
+    fake = fake_factory(speed=1.0)
+    rob = robobopy.Robobo("127.0.0.1", robot_id=fake.robot_id_used)
+    rob.connect()
+    try:
+        deadline = time.monotonic() + 3
+        while not rob.readAllIRSensor() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        irs = rob.readAllIRSensor()
+        assert set(irs) == {ir.value for ir in IR} and all(isinstance(v, int) for v in irs.values())
+        start, pose = time.monotonic(), fake.pose
+        rob.moveWheelsByTime(40, 40, 1.0)  # blocking: the robot unlocks 100 ms before the end
+        took = time.monotonic() - start
+        assert 0.8 < took < 1.0
+        time.sleep(0.3)
+        moved = np.hypot(fake.pose[0] - pose[0], fake.pose[1] - pose[1])
+        assert moved > 0.05 and fake.commands[-1][1:] == (40, 40, 1.0)
+    finally:
+        rob.disconnect()
+
+
+def test_the_adapter_reads_statuses_and_frames_with_their_ages(fake_factory):
+    fake = fake_factory(speed=1.0)
+    robot = connect(fake, camera=True)
+    try:
+        deadline = time.monotonic() + 3
+        while robot.read_image_front() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        frame = robot.read_image_front()
+        assert frame is not None and frame.shape == (48, 64, 3) and frame.dtype == np.uint8
+        assert robot.frame_age() < 0.5 and robot.link_age() < 0.5 and np.isfinite(robot.ir_age())
+        assert len(robot.read_irs()) == 8 and max(robot.read_irs()) > 0
+        robot.drive(30, -30, 0.4)
+        time.sleep(0.2)
+        assert fake.commands[-1][1:] == (30, -30, 0.4)
+    finally:
+        robot.close()
+
+
+def test_connecting_to_nothing_is_a_clear_error():
+    robot = RealRobobo("127.0.0.1", free_robot_id(), timeout=1.0, camera=False)
+    with pytest.raises(RobotLinkError, match="no Robobo answered"):
+        robot.connect()
+
+
+def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path):
+    fake = fake_factory()
+    robot = connect(fake)
+    run = Deployment(TableController(turn_away_table(tmp_path)), robot, tmp_path / "deploy.csv", Limits(clock=SPEED))
+    try:
+        run.run(300)
+    finally:
+        robot.close()
+    assert run.steps == 300 and run.summary["stopped_by"] == "finished 300 steps"
+    # A random walk there crashes about 65 times per 1000 steps (20 in 300); this table 1 in 1000 in the env.
+    assert fake.crashes <= 2, fake.crashes
+    assert run.summary["actions"]["forwards"] > 100 and len(run.summary["actions"]) >= 2  # it drives and turns
+    with open(tmp_path / "deploy.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 300 and rows[-1]["step"] == "299" and {"state", "action", "ir_age", "latency_ms"} <= set(rows[0])
+
+
+def test_a_dropped_link_stops_the_wheels_with_a_clear_error_and_keeps_the_log(fake_factory, tmp_path):
+    fake = fake_factory(faults=Faults(drop_after=1.0))
+    robot = connect(fake)
+    run = Deployment(TableController(turn_away_table(tmp_path)), robot, tmp_path / "deploy.csv",
+                     Limits(clock=SPEED, reconnects=1))  # fmt: skip
+    with pytest.raises((RobotLinkError, StaleData)) as err:
+        run.run(10_000)
+    robot.close()
+    assert "link" in str(err.value) or "any status" in str(err.value)
+    # The robot's last timed move (two control periods) ends by itself on the robot's side.
+    time.sleep(2 * 0.2 / SPEED + 0.2)
+    assert fake.world.robots[0].commands == (0, 0)
+    assert 0 <= fake.stopped_at - fake.dropped_at <= 2 * 0.2 / SPEED + 0.1
+    with open(tmp_path / "deploy.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == run.steps > 0 and rows[-1]["step"] == str(run.steps - 1)
+
+
+def test_a_step_on_stale_ir_is_refused(fake_factory, tmp_path):
+    fake = fake_factory(faults=Faults(stop_irs_after=0.5))
+    robot = connect(fake)
+    run = Deployment(TableController(turn_away_table(tmp_path)), robot, None, Limits(clock=SPEED, max_ir_age=1.0))
+    try:
+        with pytest.raises(StaleData, match="an IR status is .* old"):
+            run.run(10_000)
+    finally:
+        robot.close()
+    deadline = time.monotonic() + 2
+    while fake.commands[-1][1:3] != (0, 0) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert fake.commands[-1][1:3] == (0, 0)  # the wheels were stopped
+
+
+def test_sigint_stops_the_motors(tmp_path):
+    turn_away_table(tmp_path)
+    command = [sys.executable, "-m", "marl_robobo", "deploy", str(tmp_path), "--robot", "sim:oa_walls", "--steps",
+               "100000", "--speed", "2", "--log", str(tmp_path / "log")]  # fmt: skip
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"})  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30
+        while not (tmp_path / "log" / "deploy.csv").exists() or (tmp_path / "log" / "deploy.csv").stat().st_size < 500:
+            assert time.monotonic() < deadline and process.poll() is None, process.stderr.read() if process.poll() else ""
+            time.sleep(0.1)
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, err
+    assert "interrupted (Ctrl-C): wheels stopped" in out and "last_wheel_command: [0, 0]" in out
