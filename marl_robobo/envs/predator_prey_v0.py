@@ -22,7 +22,7 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 
 from marl_robobo.tasks.controllers import scripted
 from marl_robobo.envs.common import (
-    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options,
+    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options, recalibrated,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose
@@ -196,6 +196,7 @@ class PredatorPreyEnv(ParallelEnv):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
         drawn = draw_reality(self.world, self.reality, self.reality_ranges, self.np_random)
+        self.task = recalibrated(self.task, self.world.scenario)
         self.world.reset(rng=self.np_random)
         self.agents = list(self.possible_agents)
         self._memory = {i: {} for i in range(len(self.scenario.robots))}

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from marl_robobo.envs.common import (
-    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options,
+    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options, recalibrated,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.reality import load_reality
@@ -84,6 +84,7 @@ class RoboboTaskEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         drawn = draw_reality(self.world, self.reality, self.reality_ranges, self.np_random)
+        self.task = recalibrated(self.task, self.world.scenario)
         self.world.reset(rng=self.np_random)
         self._memory = {}
         self._steps = 0

@@ -20,9 +20,9 @@ how a robot differs from the nominal simulator, in three sections:
 more from its generator: it runs bit for bit as the plain simulator. Every draw of a profile
 (per-sensor gains, noise, disturbances, jitter, drops) comes from the world's generator.
 
-:class:`RealityRanges` is domain randomization: a range for any numeric field, one value drawn
-per episode from a generator the caller passes (an environment's own), the rest of the profile
-kept.
+:class:`RealityRanges` is domain randomization: a range for any numeric field or a list of
+choices for any other, one value drawn per episode from a generator the caller passes (an
+environment's own), the rest of the profile kept.
 """
 
 from __future__ import annotations
@@ -176,65 +176,86 @@ def load_reality(name_or_path: str | Path | RealityProfile | None) -> RealityPro
 
 @dataclass(frozen=True)
 class RealityRanges:
-    """Domain randomization: ``{"section.field": (low, high)}`` over a profile's numeric fields.
+    """Domain randomization over a profile's fields: a range ``[low, high]`` for a numeric field,
+    a list of choices for any other (the IR response curve, integer readings).
 
-    :meth:`draw` takes one value of each range, uniformly (integers inclusive of both ends),
-    in the order of the keys' names, from the generator it is given.
+    :meth:`draw` takes one value of each, uniformly (integers inclusive of both ends, each
+    choice alike), in the order of the keys' names, from the generator it is given.
     """
 
-    ranges: tuple[tuple[str, float, float], ...] = ()
+    entries: tuple[tuple[str, str, tuple], ...] = ()  # (section.field, "range" or "choice", values)
 
     @classmethod
     def parse(cls, table: dict, source: str = "<memory>", prefix: str = "ranges") -> "RealityRanges":
-        """From a TOML-like table ``{section: {field: [low, high]}}``, every key and end checked."""
+        """From a TOML-like table ``{section: {field: [low, high] or [choice, ...]}}``, every key
+        and value checked against the field it randomizes."""
         if not isinstance(table, dict):
             raise ScenarioError(source, prefix, "a table of sections (actuation, ir, camera)", table)
-        records = {f.name: f.type for f in dataclasses.fields(RealityProfile) if f.name in RealityProfile.SECTIONS}
         hints = typing.get_type_hints(RealityProfile)
         out = []
         for section, fields_ in table.items():
-            if section not in records:
-                raise ScenarioError(source, f"{prefix}.{section}", "a section: " + ", ".join(records))
+            if section not in RealityProfile.SECTIONS:
+                raise ScenarioError(source, f"{prefix}.{section}", "a section: " + ", ".join(RealityProfile.SECTIONS))
             record = hints[section]
-            numeric = {f.name for f in dataclasses.fields(record) if typing.get_type_hints(record)[f.name] in (int, float)}
+            types = {f.name: typing.get_type_hints(record)[f.name] for f in dataclasses.fields(record)}
+            drawable = {name for name, tp in types.items() if typing.get_origin(tp) is not tuple}
             if not isinstance(fields_, dict):
-                raise ScenarioError(source, f"{prefix}.{section}", "a table of [low, high] pairs", fields_)
-            for name, pair in fields_.items():
+                raise ScenarioError(source, f"{prefix}.{section}", "a table of [low, high] pairs or lists of choices", fields_)
+            for name, values in fields_.items():
                 key = f"{prefix}.{section}.{name}"
-                if name not in numeric:
-                    raise ScenarioError(source, key, "a numeric field of the section: " + ", ".join(sorted(numeric)))
-                if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-                    raise ScenarioError(source, key, "a [low, high] pair", pair)
-                low, high = (getattr(parse_record(record, {name: v}, source, f"{prefix}.{section}"), name) for v in pair)
-                if low > high:
-                    raise ScenarioError(source, key, "low <= high", pair)
-                out.append((f"{section}.{name}", low, high))
+                if name not in drawable:
+                    raise ScenarioError(source, key, "a field of the section: " + ", ".join(sorted(drawable)))
+                checked = [getattr(parse_record(record, {name: v}, source, f"{prefix}.{section}"), name)
+                           for v in (values if isinstance(values, (list, tuple)) else [])]  # fmt: skip
+                if types[name] in (int, float):
+                    if len(checked) != 2:
+                        raise ScenarioError(source, key, "a [low, high] pair", values)
+                    if checked[0] > checked[1]:
+                        raise ScenarioError(source, key, "low <= high", values)
+                    out.append((f"{section}.{name}", "range", tuple(checked)))
+                else:
+                    if not checked:
+                        raise ScenarioError(source, key, "a list of choices", values)
+                    out.append((f"{section}.{name}", "choice", tuple(dict.fromkeys(checked))))
         return cls(tuple(sorted(out)))
 
     def __bool__(self) -> bool:
-        return bool(self.ranges)
+        return bool(self.entries)
 
-    def draw(self, base: RealityProfile, rng: np.random.Generator) -> tuple[RealityProfile, dict[str, float]]:
-        """``base`` with one value drawn for every range, and the drawn values by key."""
-        drawn: dict[str, float] = {}
-        for key, low, high in self.ranges:
-            drawn[key] = int(rng.integers(low, high + 1)) if isinstance(low, int) else float(rng.uniform(low, high))
+    def draw(self, base: RealityProfile, rng: np.random.Generator) -> tuple[RealityProfile, dict[str, object]]:
+        """``base`` with one value drawn for every entry, and the drawn values by key."""
+        drawn: dict[str, object] = {}
+        for key, kind, values in self.entries:
+            if kind == "choice":
+                drawn[key] = values[int(rng.integers(len(values)))]
+            elif isinstance(values[0], int):
+                drawn[key] = int(rng.integers(values[0], values[1] + 1))
+            else:
+                drawn[key] = float(rng.uniform(*values))
         return with_values(base, drawn), drawn
 
     def position(self, base: RealityProfile, profile: RealityProfile) -> str:
         """Where ``profile`` lies against what training under these ranges around ``base`` saw:
-        ``"centre"`` (every value at its range's centre, or equal to the base where nothing is
-        ranged), ``"inside"`` (within every range), or ``"outside"``."""
-        ranged = {key: (low, high) for key, low, high in self.ranges}
+        ``"centre"`` (every ranged value at its range's centre and every other equal to the
+        base's), ``"inside"`` (within every range and among every field's choices), or
+        ``"outside"``."""
+        entries = {key: (kind, values) for key, kind, values in self.entries}
         at_centre = True
         for key, value in profile.values().items():
-            if key in ranged:
-                low, high = ranged[key]
+            if key not in entries:
+                if value != base.values()[key]:
+                    return "outside"
+                continue
+            kind, values = entries[key]
+            if kind == "choice":
+                if value not in values:
+                    return "outside"
+                at_centre &= len(values) == 1
+            else:
+                low, high = values
                 if not low <= value <= high:
                     return "outside"
                 at_centre &= math.isclose(value, (low + high) / 2)
-            elif value != base.values()[key]:
-                return "outside"
         return "centre" if at_centre else "inside"
 
 

@@ -293,6 +293,17 @@ def test_same_seed_same_draws_and_the_draws_are_in_info():
     assert 0.85 <= drawn["actuation.left_gain"] <= 1.0 and isinstance(drawn["camera.jpeg_quality"], int)
 
 
+def test_a_drawn_response_curve_recalibrates_the_states():
+    env = ObstacleAvoidanceEnv("oa_walls", reality_ranges={"ir": {"response": ["simulation", "hardware"]}})
+    seen = set()
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        response = info["reality"]["ir.response"]
+        assert env.world.scenario.ir.response == env.task.ir.response == response
+        seen.add(response)
+    assert seen == {"simulation", "hardware"}
+
+
 def test_a_profile_against_training_ranges():
     ranges = RealityRanges.parse({"actuation": {"left_gain": [0.9, 1.0]}})
     at = lambda v: profile(actuation={"left_gain": v})  # noqa: E731
@@ -300,6 +311,9 @@ def test_a_profile_against_training_ranges():
     assert ranges.position(NOMINAL, at(0.92)) == "inside"
     assert ranges.position(NOMINAL, at(0.8)) == "outside"
     assert ranges.position(NOMINAL, load_reality("robobo_hardware")) == "outside"
+    curves = RealityRanges.parse({"ir": {"response": ["simulation", "hardware"]}})
+    assert curves.position(NOMINAL, profile(ir={"response": "hardware"})) == "inside"
+    assert curves.position(NOMINAL, profile(ir={"response": "scenario"})) == "outside"
 
 
 # --------------------------------------------------------------------------- bad input
@@ -328,7 +342,10 @@ def test_bad_profiles_name_the_file_and_the_key(text, key, expected):
     "ranges, key, expected",
     [
         ({"wheels": {"left_gain": [0.9, 1.0]}}, "ranges.wheels", "a section"),
-        ({"actuation": {"colour": [0, 1]}}, "ranges.actuation.colour", "a numeric field"),
+        ({"actuation": {"colour": [0, 1]}}, "ranges.actuation.colour", "a field of the section"),
+        ({"ir": {"dead": [["FrontC"]]}}, "ranges.ir.dead", "a field of the section"),
+        ({"ir": {"response": ["simulation", "magic"]}}, "ranges.ir.response", "one of"),
+        ({"ir": {"response": []}}, "ranges.ir.response", "a list of choices"),
         ({"actuation": {"left_gain": [1.0, 0.9]}}, "ranges.actuation.left_gain", "low <= high"),
         ({"actuation": {"left_gain": 0.9}}, "ranges.actuation.left_gain", "a [low, high] pair"),
         ({"actuation": {"left_gain": [0.9, 5.0]}}, "ranges.actuation.left_gain", "<= 2"),
