@@ -94,3 +94,19 @@ def test_many_distinct_commands_keep_the_robot_consistent(make_scenario):
     assert len(robot._motions) <= 256
     robot.set_wheels(40, 40)
     assert robot.wheel_speeds == pytest.approx((0.156, 0.156))
+
+
+@pytest.mark.parametrize("heading", [30.0, 45.0, 60.0])
+def test_a_robot_pushing_a_wall_at_an_angle_stalls_rather_than_sliding_along_it(make_scenario, heading):
+    # Frictionless contacts let simulated robots slide along walls, which real ones cannot:
+    # here the wheels' grip and the wall's friction hold the robot nearly still.
+    world = lone_robot(make_scenario, x=1.0, y=1.0, heading=heading)
+    world.set_wheels(0, 60, 60)
+    free_step = wheel_speed(60, world.scenario.drive) * world.scenario.physics.control_step
+    moved_in_contact = []
+    for _ in range(60):
+        before = world.poses[0, :2].copy()
+        if world.step().touched_solid(0):
+            moved_in_contact.append(math.dist(before, world.poses[0, :2]))
+    assert len(moved_in_contact) > 20
+    assert max(moved_in_contact[5:]) < 0.3 * free_step
