@@ -190,7 +190,7 @@ class World:
         self._episode = None
         if not self.reality.is_nominal:
             self._episode = RealityEpisode(self.reality, len(self.robots), self.rng, sensors.max_reading(sc.ir), sc.ir.range)
-            self._motions = [robot.motion for robot in self.robots]  # what latency holds back
+            self._held_motions = [robot.motion for robot in self.robots]  # what latency holds back
         self._invalidate()
 
     # ------------------------------------------------------------------ collisions (record only)
@@ -271,14 +271,16 @@ class World:
             substeps = max(1, substeps + int(rng.integers(-jitter, jitter + 1)))
         new = [robot.motion for robot in self.robots]
         late = min(self._latency, substeps)
-        for phase, length in ((self._motions, late), (new, substeps - late)):
+        for phase, length in ((self._held_motions, late), (new, substeps - late)):
             if not length:
                 continue
             for robot, motion in zip(self.robots, phase):
                 robot.motion = motion
                 robot.aim()
             self._run_substeps(length)
-        self._motions = new
+        for robot, motion in zip(self.robots, new):  # held until set again, whatever the phases ran
+            robot.motion = motion
+        self._held_motions = new
         if act.force_std or act.torque_std:
             self._slip(substeps)
         return self._end_step(substeps)

@@ -103,6 +103,12 @@ def test_latency_delays_a_command_by_its_substeps(make_scenario):
     late.set_wheels(0, 0, 0)
     late.step()
     assert late.poses[0, 0] > late_pose[0] + 0.005
+    # A command held over several steps stays in force, however the latency split the steps.
+    held = lone_robot(make_scenario, profile(actuation={"latency": 2 * dt, "period_jitter": 3 * dt}))
+    held.set_wheels(0, 60, 60)
+    for _ in range(10):
+        held.step()
+    assert held.robots[0].commands == (60, 60) and held.poses[0, 0] > 0.4 + 0.3
 
 
 def test_a_blocking_move_that_ends_early_shortens_the_step(make_scenario):
