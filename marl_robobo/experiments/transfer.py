@@ -1,16 +1,8 @@
 """Transfer scores: how much of a table's nominal performance survives a reality profile.
 
 Each run's greedy table is evaluated nominally and under each profile, with the same episode
-seeds, on its protocol's evaluation scenarios, and scored on its task's own measures:
-
-| task | measure | better | over episodes |
-|---|---|---|---|
-| obstacle avoidance | ``crashes_per_1000_steps`` | lower | mean |
-| obstacle avoidance | ``coverage`` (share of free cells) | higher | mean |
-| foraging | ``steps_to_all_food`` | lower | median; an episode that leaves food counts its whole budget |
-| foraging | ``food_per_1000_steps`` | higher | mean |
-| predator-prey | ``capture_rate`` (episodes with a capture) | higher | mean |
-| predator-prey | ``time_to_capture`` (steps) | lower | median; an episode without a capture counts its budget |
+seeds, on its protocol's evaluation scenarios, and scored on its task's own measures (see
+:mod:`marl_robobo.experiments.measures`).
 
 The retained share is perturbed / nominal for a measure where higher is better and nominal /
 perturbed where lower is better (1 where both are 0). Across runs, the Spearman rank correlation
@@ -30,38 +22,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from marl_robobo.experiments.evaluation import evaluate, evaluate_chase
-from marl_robobo.experiments.policies import TablePolicy
-from marl_robobo.experiments.runs import SINGLE, RunDirectory, load_tables
+from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
+from marl_robobo.experiments.runs import RunDirectory, load_tables
 from marl_robobo.sim.reality import RealityRanges, load_reality
-
-#: measure -> (column of the evaluation, better, how episodes are summarised), per task.
-MEASURES: dict[str, dict[str, tuple[str, str]]] = {
-    "obstacle_avoidance": {"crashes_per_1000_steps": ("lower", "mean"), "coverage": ("higher", "mean")},
-    "foraging": {"steps_to_all_food": ("lower", "median"), "food_per_1000_steps": ("higher", "mean")},
-    "predator_prey": {"capture_rate": ("higher", "mean"), "time_to_capture": ("lower", "median")},
-}
-
-
-def episode_measures(task: str, table: pd.DataFrame, steps: int) -> pd.DataFrame:
-    """One row per episode (per scenario) with the task's measures as columns."""
-    if task == "predator_prey":
-        table = table[table.role == "predator"].groupby(["scenario", "episode"], as_index=False).agg(
-            captured=("prey_captured", "max"), first=("steps_to_first_capture", "min"))  # fmt: skip
-        return table.assign(capture_rate=(table.captured > 0).astype(float), time_to_capture=table["first"].fillna(steps))
-    if task == "foraging":
-        return table.assign(steps_to_all_food=table.steps_to_all_food.fillna(steps),
-                            food_per_1000_steps=1000.0 * table.food_collected / table.steps)  # fmt: skip
-    return table
-
-
-def _score(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], float]:
-    episodes = episode_measures(task, table, steps)
-    scores = {}
-    for measure, (_, how) in MEASURES[task].items():
-        for scenario, values in episodes.groupby("scenario")[measure]:
-            scores[scenario, measure] = float(values.median() if how == "median" else values.mean())
-    return scores
 
 
 def retained(nominal: float, perturbed: float, better: str) -> float:
@@ -91,15 +54,10 @@ def run_info(run_dir: str | Path) -> dict:
     }  # fmt: skip
 
 
-def _evaluate(info: dict, profile: str, episodes: int, steps: int, seed: int) -> pd.DataFrame:
+def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int) -> dict[tuple[str, str], float]:
     options = {**info["env"], "reality": profile}
-    frames = []
-    for scenario in info["scenarios"]:
-        if info["task"] == "predator_prey":
-            frames.append(evaluate_chase(info["tables"], scenario, episodes, steps, seed, options))
-        else:
-            frames.append(evaluate(TablePolicy(info["tables"][SINGLE]), info["task"], scenario, episodes, steps, seed, options))
-    return pd.concat(frames, ignore_index=True)
+    evaluation = evaluate_tables(info["task"], info["tables"], info["scenarios"], episodes, steps, seed, options)
+    return task_scores(info["task"], evaluation, steps)
 
 
 def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None = None, seed: int = 1000) -> pd.DataFrame:
@@ -108,12 +66,12 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
     steps = steps or info["steps"]
     base = load_reality(info["randomization"]["profile"])
     ranges = RealityRanges.parse(info["randomization"]["ranges"], info["path"], "randomization.ranges")
-    nominal = _score(info["task"], _evaluate(info, "nominal", episodes, steps, seed), steps)
+    nominal = _scores(info, "nominal", episodes, steps, seed)
     rows = []
     for name in profiles:
         profile = load_reality(name)
         position = ranges.position(base, profile)
-        perturbed = _score(info["task"], _evaluate(info, name, episodes, steps, seed), steps)
+        perturbed = _scores(info, name, episodes, steps, seed)
         for (scenario, measure), value in nominal.items():
             better = MEASURES[info["task"]][measure][0]
             rows.append({

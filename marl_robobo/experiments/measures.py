@@ -1,0 +1,60 @@
+"""Each task's own measures of a greedy evaluation, and the evaluation of a run's tables.
+
+| task | measure | better | over episodes |
+|---|---|---|---|
+| obstacle avoidance | ``crashes_per_1000_steps`` | lower | mean |
+| obstacle avoidance | ``coverage`` (share of free cells) | higher | mean |
+| foraging | ``steps_to_all_food`` | lower | median; an episode that leaves food counts its whole budget |
+| foraging | ``food_per_1000_steps`` | higher | mean |
+| predator-prey | ``capture_rate`` (episodes with a capture) | higher | mean |
+| predator-prey | ``time_to_capture`` (steps) | lower | median; an episode without a capture counts its budget |
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from marl_robobo.experiments.evaluation import evaluate, evaluate_chase
+from marl_robobo.experiments.policies import TablePolicy
+from marl_robobo.experiments.runs import SINGLE
+
+#: Per task, measure -> (which way is better, how episodes are summarised).
+MEASURES: dict[str, dict[str, tuple[str, str]]] = {
+    "obstacle_avoidance": {"crashes_per_1000_steps": ("lower", "mean"), "coverage": ("higher", "mean")},
+    "foraging": {"steps_to_all_food": ("lower", "median"), "food_per_1000_steps": ("higher", "mean")},
+    "predator_prey": {"capture_rate": ("higher", "mean"), "time_to_capture": ("lower", "median")},
+}
+
+
+def episode_measures(task: str, table: pd.DataFrame, steps: int) -> pd.DataFrame:
+    """One row per episode (per scenario) with the task's measures as columns."""
+    if task == "predator_prey":
+        table = table[table.role == "predator"].groupby(["scenario", "episode"], as_index=False).agg(
+            captured=("prey_captured", "max"), first=("steps_to_first_capture", "min"))  # fmt: skip
+        return table.assign(capture_rate=(table.captured > 0).astype(float), time_to_capture=table["first"].fillna(steps))
+    if task == "foraging":
+        return table.assign(steps_to_all_food=table.steps_to_all_food.fillna(steps),
+                            food_per_1000_steps=1000.0 * table.food_collected / table.steps)  # fmt: skip
+    return table
+
+
+def task_scores(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], float]:
+    """The task's measures on each scenario of an evaluation table: ``{(scenario, measure): score}``."""
+    episodes = episode_measures(task, table, steps)
+    scores = {}
+    for measure, (_, how) in MEASURES[task].items():
+        for scenario, values in episodes.groupby("scenario")[measure]:
+            scores[scenario, measure] = float(values.median() if how == "median" else values.mean())
+    return scores
+
+
+def evaluate_tables(task: str, tables: dict, scenarios, episodes: int, steps: int, seed: int, env_options: dict) -> pd.DataFrame:
+    """Greedy evaluation of a run's tables (by agent, see :func:`~marl_robobo.experiments.runs.load_tables`)
+    on every scenario, one row per episode (and agent)."""
+    frames = []
+    for scenario in scenarios:
+        if task == "predator_prey":
+            frames.append(evaluate_chase(tables, scenario, episodes, steps, seed, env_options))
+        else:
+            frames.append(evaluate(TablePolicy(tables[SINGLE]), task, scenario, episodes, steps, seed, env_options))
+    return pd.concat(frames, ignore_index=True)
