@@ -11,7 +11,6 @@ from marl_robobo.sim import World, builtin_scenarios, load_scenario
 from marl_robobo.sim.render import compose, save_video
 from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
 
-
 TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
 
 
@@ -91,7 +90,8 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
 @click.option("--steps", type=click.IntRange(1), help="Cut every epoch (and refinement rollout) to this many steps.")
 @click.option("--fresh", is_flag=True, help="Start again instead of resuming an interrupted run.")
 @click.option("--evaluate/--no-evaluate", default=True, show_default=True, help="Evaluate the greedy policy afterwards.")
-def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
+@click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Processes to train the seeds in.")
+def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers):
     """Train a Q-table with PROTOCOL (a built-in name or a .toml file), one run per seed.
 
     Each run goes to OUT/<protocol>__seed<N>/ (config, per-epoch metrics.csv, q_table.json);
@@ -99,6 +99,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
     policy is then run on the protocol's evaluation scenarios, beside the random and
     Braitenberg baselines, into OUT/<protocol>__evaluation.csv.
     """
+    from marl_robobo.experiments.engine import run_jobs
     from marl_robobo.experiments.runs import run_dir_name
     from marl_robobo.experiments.training import train as run
 
@@ -106,9 +107,9 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate):
     if epochs or steps:
         spec = spec.scaled(epochs, steps)
     runs = []
-    for seed in seeds or range(n_seeds):
-        run_dir = out / run_dir_name(spec, seed)
-        metrics = run(spec, seed, run_dir, resume=not fresh)
+    seeds = list(seeds or range(n_seeds))
+    jobs = [(spec, seed, out / run_dir_name(spec, seed), not fresh, workers == 1) for seed in seeds]
+    for (_, seed, run_dir, *_), metrics in zip(jobs, run_jobs(run, jobs, workers, progress=workers > 1, desc="training")):
         last = metrics.iloc[-1]
         if "restart" in metrics:
             click.echo(f"{run_dir}: {metrics.restart.nunique()} restarts of {spec.total_epochs} epochs, then refined")
@@ -178,7 +179,8 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
     A learned table runs with the environment options it was trained with; --env-option
     overrides them (and sets them for a baseline).
     """
-    from marl_robobo.experiments.evaluation import evaluate as run, evaluate_chase
+    from marl_robobo.experiments.evaluation import evaluate as run
+    from marl_robobo.experiments.evaluation import evaluate_chase
     from marl_robobo.learning import QTableMismatch
 
     try:
@@ -217,7 +219,8 @@ def transfer(runs, profiles, episodes, steps, seed, workers, out):
     """
     from marl_robobo.analysis.plots import save_figure
     from marl_robobo.analysis.transfer import plot_transfer
-    from marl_robobo.experiments.transfer import rank_correlations, summary, transfer as run
+    from marl_robobo.experiments.transfer import rank_correlations, summary
+    from marl_robobo.experiments.transfer import transfer as run
     from marl_robobo.sim.reality import builtin_profiles
 
     profiles = list(profiles) or ["robobo_hardware", "stress"]
@@ -347,6 +350,64 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
         click.echo("\n".join(f"{k}: {v}" for k, v in summary.items()))
     if code:
         raise SystemExit(code)
+
+
+@main.command()
+@click.argument("protocol")
+@click.option("--set", "sets", multiple=True, required=True, metavar="KEY=V1,V2",
+              help="A protocol field or env option and its values, e.g. alpha=0.05,0.1 or env.ir_threshold=8,12; repeat.")  # fmt: skip
+@click.option("--seeds", "seed_text", default="0-4", show_default=True, help="Seeds to cross every setting with: 0-19, 0,3,5.")
+@click.option("--random", type=click.IntRange(1), help="Run this many settings drawn from the grid instead of all of it.")
+@click.option("--epochs", type=click.IntRange(1), help="Cut every stage to this many epochs.")
+@click.option("--steps", type=click.IntRange(1), help="Cut every epoch, rollout and evaluation episode to this many steps.")
+@click.option("--evaluate", "scenarios", multiple=True, help="Evaluation map; repeat. Default: the protocol's.")
+@click.option("--episodes", type=click.IntRange(1), help="Evaluation episodes per map. Default: the protocol's.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), help="Default: sweeps/<protocol>.")
+@click.option("--workers", type=click.IntRange(1), help="Local processes, or local Dask workers. Default: one per core.")
+@click.option("--backend", type=click.Choice(["local", "dask", "ray"]), default="local", show_default=True)
+@click.option("--address", help="Scheduler address for --backend dask (tcp://HOST:8786) or ray (HOST:6379, or auto).")
+def sweep(protocol, sets, seed_text, random, epochs, steps, scenarios, episodes, out, workers, backend, address):
+    """Sweep settings of PROTOCOL crossed with seeds: every run an ordinary, resumable run folder.
+
+    Writes OUT/runs/<protocol>__<setting>__seed<N>/, OUT/sweep.csv (one row per run: the
+    settings, the seed, the task's evaluation measures; a failed run with its error) and
+    OUT/sweep.png (each measure against each setting, 95 % intervals over runs). Running the
+    same sweep again skips what is finished.
+    """
+    from marl_robobo.analysis.plots import save_figure
+    from marl_robobo.analysis.sweep import plot_sweep
+    from marl_robobo.experiments.sweep import measures_of, parse_seeds, parse_values, resolve_key, summary
+    from marl_robobo.experiments.sweep import sweep as run
+
+    spec = _load_protocol(protocol)
+    axes = {}
+    for text in sets:
+        key, sep, values = text.partition("=")
+        try:
+            if not sep:
+                raise ValueError(f"expected KEY=V1,V2,..., got {text!r}")
+            axes[resolve_key(spec, key.strip())] = parse_values(values)
+        except (KeyError, ValueError) as err:
+            raise click.BadParameter(str(err).strip("'\""), param_hint="--set") from None
+    try:
+        seeds = parse_seeds(seed_text)
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--seeds") from None
+    out = out or Path("sweeps") / spec.name
+    _check_writable(out)
+    try:
+        table = run(spec, axes, seeds, out, random, epochs, steps, list(scenarios) or None, episodes, workers, backend, address)
+    except (KeyError, ValueError, ImportError) as err:
+        raise click.UsageError(str(err).strip("'\"")) from None
+    measures = measures_of(table)
+    if measures:
+        save_figure(plot_sweep(table, list(axes), measures), out / "sweep.png")
+        click.echo("mean over seeds (95 % interval half-width):\n" + summary(table, list(axes), measures).to_string())
+    failed = table[table.status != "ok"]
+    for _, row in failed.iterrows():
+        click.echo(f"failed: seed {row.seed}, " + ", ".join(f"{k}={row[k]}" for k in axes) + f": {row.error}")
+    click.echo(f"{len(table) - len(failed)} of {len(table)} runs finished; wrote {out / 'sweep.csv'}"
+               + (f" and {out / 'sweep.png'}" if measures else ""))  # fmt: skip
 
 
 def _check_writable(folder: Path) -> None:

@@ -13,21 +13,27 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from marl_robobo.tasks.controllers import scripted
 from marl_robobo.envs.common import (
-    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options, recalibrated,
+    check_modes,
+    controller_record,
+    draw_reality,
+    feature_space_high,
+    features,
+    ir_states,
+    reality_options,
+    recalibrated,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.scenario import Scenario
 from marl_robobo.tasks.actions import wheel_commands
+from marl_robobo.tasks.controllers import scripted
 from marl_robobo.tasks.perception import BlobStates, target_state
 from marl_robobo.tasks.predator_prey import SEEN, SEEN_CLOSE, Chase, PreyRewards
 

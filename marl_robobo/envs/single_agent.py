@@ -10,7 +10,14 @@ import numpy as np
 from gymnasium import spaces
 
 from marl_robobo.envs.common import (
-    check_modes, controller_record, draw_reality, feature_space_high, features, ir_states, reality_options, recalibrated,
+    check_modes,
+    controller_record,
+    draw_reality,
+    feature_space_high,
+    features,
+    ir_states,
+    reality_options,
+    recalibrated,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.reality import load_reality

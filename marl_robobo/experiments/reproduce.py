@@ -1,6 +1,7 @@
 """``marl-robobo reproduce``: the paper's three tasks over several seeds, its figures and a report.
 
-Runs every protocol of the chosen tasks for every seed, in parallel over the local cores;
+Runs every protocol of the chosen tasks for every seed, in parallel over the local cores
+(:mod:`~marl_robobo.experiments.engine`);
 evaluates the greedy policies beside the baselines; redraws the paper's figures as learning
 curves averaged over seeds; saves a GIF of each trained agent; writes ``report.md``, the
 paper's claims beside what this run measured, with the learned greedy Q-tables. Its transfer
@@ -10,8 +11,6 @@ nominally and under the ``robobo_hardware`` and ``stress`` reality profiles.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from tqdm import tqdm
 
 from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure, save_figure
 from marl_robobo.analysis.transfer import plot_transfer
+from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.experiments.runs import run_dir_name
 from marl_robobo.experiments.training import train
@@ -101,24 +101,15 @@ def reproduce(
     """
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    workers = workers or os.cpu_count() or 1
-    jobs = [(p, s) for task in tasks for p in (*PROTOCOLS[task], RANDOMIZED[task]) for s in range(seeds)]
+    jobs = [(p, s, str(out), epochs, steps) for task in tasks for p in (*PROTOCOLS[task], RANDOMIZED[task]) for s in range(seeds)]
     runs: dict[str, list[tuple[int, str]]] = {}
-    with ProcessPoolExecutor(workers) as pool:
-        futures = [pool.submit(_train_job, p, s, str(out), epochs, steps) for p, s in jobs]
-        for future in tqdm(as_completed(futures), total=len(futures), desc="training", unit="run", disable=not progress):
-            name, seed, run_dir = future.result()
-            runs.setdefault(name, []).append((seed, run_dir))
-        for name in runs:
-            runs[name].sort()
-        evaluated = [p for task in tasks for p in PROTOCOLS[task]]
-        futures = {pool.submit(_evaluate_job, name, runs[name], steps, episodes): name for name in evaluated}
-        evaluations = {}
-        for future in tqdm(as_completed(futures), total=len(futures), desc="evaluating", unit="protocol", disable=not progress):
-            evaluations[futures[future]] = future.result()
-        transfer_runs = [d for task in tasks for p in (SHOWN[task], RANDOMIZED[task]) for _, d in runs[p]]
-        futures = [pool.submit(transfer_run, d, list(TRANSFER_PROFILES), episodes or 3, steps) for d in transfer_runs]
-        transfers = pd.concat([f.result() for f in tqdm(futures, desc="transfer", unit="run", disable=not progress)])
+    for name, seed, run_dir in run_jobs(_train_job, jobs, workers, progress=progress, desc="training"):
+        runs.setdefault(name, []).append((seed, run_dir))
+    evaluated = [p for task in tasks for p in PROTOCOLS[task]]
+    jobs = [(name, runs[name], steps, episodes) for name in evaluated]
+    evaluations = dict(zip(evaluated, run_jobs(_evaluate_job, jobs, workers, progress=progress, desc="evaluating")))
+    jobs = [(d, list(TRANSFER_PROFILES), episodes or 3, steps) for task in tasks for p in (SHOWN[task], RANDOMIZED[task]) for _, d in runs[p]]
+    transfers = pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"))
     transfers.to_csv(out / "transfer.csv", index=False)
 
     metrics = {}

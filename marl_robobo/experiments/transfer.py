@@ -15,13 +15,12 @@ the tables that score better in simulation also score better on the "real" side.
 from __future__ import annotations
 
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
 from marl_robobo.experiments.runs import RunDirectory, load_tables
 from marl_robobo.sim.reality import RealityRanges, load_reality
@@ -88,17 +87,12 @@ def transfer(
     workers: int | None = None, progress: bool = True,
 ) -> pd.DataFrame:  # fmt: skip
     """:func:`transfer_run` for every run, in parallel over ``workers`` processes."""
-    from tqdm import tqdm
-
     for name in profiles:
         load_reality(name)  # a bad name fails before any work
     for run in runs:
         run_info(run)
-    workers = min(workers or os.cpu_count() or 1, len(runs))
-    with ProcessPoolExecutor(workers) as pool:
-        futures = [pool.submit(transfer_run, run, profiles, episodes, steps, seed) for run in runs]
-        frames = [f.result() for f in tqdm(futures, desc="transfer", unit="run", disable=not progress)]
-    return pd.concat(frames, ignore_index=True)
+    jobs = [(run, profiles, episodes, steps, seed) for run in runs]
+    return pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"), ignore_index=True)
 
 
 def rank_correlations(table: pd.DataFrame) -> pd.DataFrame:
