@@ -76,3 +76,11 @@ def test_the_sweep_command(tmp_path):
     assert "4 of 4 runs finished" in result.output and (tmp_path / "sweep.png").stat().st_size > 10_000
     bad = CliRunner().invoke(main, ["sweep", "obstacle_avoidance", "--set", "gamma_ray=1", "--out", str(tmp_path)])
     assert bad.exit_code == 2 and "no protocol field or env option 'gamma_ray'" in bad.output
+
+
+def test_a_ray_cluster_gives_the_local_table(tmp_path):
+    pytest.importorskip("ray")
+    local = sweep(OA, {"alpha": [0.05]}, [0, 1], tmp_path / "local", workers=2, progress=False, **TINY)
+    ray = sweep(OA, {"alpha": [0.05]}, [0, 1], tmp_path / "ray", workers=2, backend="ray", progress=False, **TINY)
+    columns = [c for c in local.columns if c != "run"]
+    pd.testing.assert_frame_equal(local[columns], ray[columns])
