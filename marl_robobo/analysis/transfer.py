@@ -19,9 +19,9 @@ def plot_transfer(table: pd.DataFrame):
         for col, profile in enumerate(profiles):
             ax, cell = axes[row][col], table[(table.measure == measure) & (table.profile == profile)]
             for protocol, points in cell.groupby("protocol", sort=False):
-                runs = points.run.nunique()
+                runs, maps = points.run.nunique(), points.scenario.nunique()
                 ax.scatter(points.nominal, points.perturbed, s=18, alpha=0.75, color=colours[protocol],
-                           label=f"{protocol} ({runs} runs x {points.scenario.nunique()} maps)")  # fmt: skip
+                           label=f"{protocol} ({runs} run{'s' * (runs != 1)} x {maps} map{'s' * (maps != 1)})")  # fmt: skip
             values = np.concatenate([cell.nominal.to_numpy(), cell.perturbed.to_numpy()])
             low, high = (float(values.min()), float(values.max())) if len(values) else (0.0, 1.0)
             ax.plot([low, high], [low, high], color="grey", linewidth=0.8, linestyle="--")
