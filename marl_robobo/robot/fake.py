@@ -110,6 +110,7 @@ class FakeRobobo:
         self.commands: list[tuple[float, int, int, float]] = []  # wall time, left, right, duration (s)
         self.dropped_at: float | None = None  # wall time the link was dropped
         self.stopped_at: float | None = None  # wall time the wheels last came to rest
+        self.unlocks: list[tuple[float, float]] = []  # simulated times an UNLOCK-MOVE was sent, and its move's end
         self._command = (0, 0, 0.0)  # left, right, sim time it ends
         self._unlocks: list[tuple[float, str]] = []
         self._clients: set = set()
@@ -216,7 +217,7 @@ class FakeRobobo:
             self.world.set_wheels(0, left, right)
             if name == "MOVE-BLOCKING":
                 unlock = self.world.time + max(duration - wire.UNLOCK_EARLY, 0.0)
-                self._unlocks.append((unlock, str(params.get("blockid", message.get("id", "")))))
+                self._unlocks.append((unlock, str(params.get("blockid", message.get("id", ""))), self.world.time + duration))
         elif name == "RESET-WHEELS":
             pass  # wheel positions are not kept between statuses here
         elif name == "SET-SENSOR-FREQUENCY":
@@ -287,6 +288,7 @@ class FakeRobobo:
         self._touching = touching
         for unlock in [u for u in self._unlocks if u[0] <= self.world.time]:
             self._unlocks.remove(unlock)
+            self.unlocks.append((self.world.time, unlock[2]))
             self._broadcast(wire.status("UNLOCK-MOVE", {"blockid": unlock[1]}))
 
     def _send_irs(self) -> None:
