@@ -342,6 +342,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
         bar.close()
         summary = run.summary
         if fake is not None:
+            fake.wait_for(lambda: fake.commands and fake.commands[-1][1:3] == (0, 0))  # the stop is on its way
             summary["simulated_crashes"] = fake.crashes
             summary["crashes_per_1000_steps"] = 1000.0 * fake.crashes / max(run.steps, 1)
             summary["last_wheel_command"] = list(fake.commands[-1][1:3]) if fake.commands else None

@@ -310,6 +310,15 @@ class FakeRobobo:
         for writer in list(self._video):
             writer.write(packet)
 
+    def wait_for(self, condition, timeout: float = 2.0) -> bool:
+        """Wait until ``condition()`` holds (say, a command sent has arrived), at most ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
     @property
     def pose(self) -> tuple[float, float, float]:
         """The simulated robot's pose (m, m, rad): what only the simulator knows."""

@@ -151,10 +151,7 @@ def test_a_step_on_stale_ir_is_refused(fake_factory, tmp_path):
             run.run(10_000)
     finally:
         robot.close()
-    deadline = time.monotonic() + 2
-    while fake.commands[-1][1:3] != (0, 0) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert fake.commands[-1][1:3] == (0, 0)  # the wheels were stopped
+    assert fake.wait_for(lambda: fake.commands[-1][1:3] == (0, 0))  # the wheels were stopped
 
 
 def test_sigint_stops_the_motors(tmp_path):
