@@ -49,23 +49,19 @@ def reality_options(reality, reality_ranges) -> tuple[RealityProfile, RealityRan
     return profile, RealityRanges.parse(reality_ranges or {}, "reality_ranges", "reality_ranges")
 
 
-def draw_reality(world, profile: RealityProfile, ranges: RealityRanges, rng) -> dict[str, object]:
+def draw_reality(world, task, profile: RealityProfile, ranges: RealityRanges, rng) -> tuple[object, dict[str, object]]:
     """Put the world under one draw of the ranges around ``profile`` (from ``rng``, the env's
-    generator) for its next reset; returns the drawn values, ``{}`` without ranges."""
+    generator) for its next reset. Returns the task, its IR states calibrated to the drawn
+    response curve (a robot's owner calibrates to theirs), and the drawn values (``{}``
+    without ranges)."""
     if not ranges:
-        return {}
+        return task, {}
     drawn_profile, drawn = ranges.draw(profile, rng)
     world.set_reality(drawn_profile)
-    return drawn
-
-
-def recalibrated(task, scenario: Scenario):
-    """The task with its IR states calibrated to the scenario's response curve (a drawn
-    profile may change the curve; a robot's owner calibrates to theirs)."""
-    ir = task.ir
-    if ir.response == scenario.ir.response:
-        return task
-    return dataclasses.replace(task, ir=ir_states(scenario, ir.threshold, ir.priority))
+    ir, scenario = task.ir, world.scenario
+    if ir.response != scenario.ir.response:
+        task = dataclasses.replace(task, ir=ir_states(scenario, ir.threshold, ir.priority))
+    return task, drawn
 
 
 def controller_record(actions, ir: IRStates, blobs=None, detector=None) -> dict:

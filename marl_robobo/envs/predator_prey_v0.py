@@ -27,7 +27,6 @@ from marl_robobo.envs.common import (
     features,
     ir_states,
     reality_options,
-    recalibrated,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose
@@ -201,8 +200,7 @@ class PredatorPreyEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
-        drawn = draw_reality(self.world, self.reality, self.reality_ranges, self.np_random)
-        self.task = recalibrated(self.task, self.world.scenario)
+        self.task, drawn = draw_reality(self.world, self.task, self.reality, self.reality_ranges, self.np_random)
         self.world.reset(rng=self.np_random)
         self.agents = list(self.possible_agents)
         self._memory = {i: {} for i in range(len(self.scenario.robots))}

@@ -17,7 +17,6 @@ from marl_robobo.envs.common import (
     features,
     ir_states,
     reality_options,
-    recalibrated,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.reality import load_reality
@@ -90,8 +89,7 @@ class RoboboTaskEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        drawn = draw_reality(self.world, self.reality, self.reality_ranges, self.np_random)
-        self.task = recalibrated(self.task, self.world.scenario)
+        self.task, drawn = draw_reality(self.world, self.task, self.reality, self.reality_ranges, self.np_random)
         self.world.reset(rng=self.np_random)
         self._memory = {}
         self._steps = 0
