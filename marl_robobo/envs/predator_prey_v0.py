@@ -234,7 +234,9 @@ class PredatorPreyEnv(ParallelEnv):
                 raise ValueError(f"action of {agent} must be an integer in 0..{n_actions - 1}, got {action!r}")
             robots[self.robot_of[agent]].set_wheels(*wheel_commands(self.task.actions[int(action)], self.np_random))
         for robot, controller in self._controllers.items():
-            commands = (0, 0) if robot in self._captured else controller.act(*self._sensed[robot][:2], self.np_random)
+            # Scripted thresholds are in simulated-response units, like the learners' states.
+            readings, blob = self._sensed[robot][:2]
+            commands = (0, 0) if robot in self._captured else controller.act(self.task.ir.calibrated(readings), blob, self.np_random)
             self.world.set_wheels(robot, *commands)
         events = self.world.step()
         self._steps += 1

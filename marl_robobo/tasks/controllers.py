@@ -37,7 +37,7 @@ class Wanderer:
     speed: int = 20
     turn_speed: int = 10
     turn_probability: float = 0.06
-    obstacle_threshold: float = 20.0  # IR reading above which something is ahead
+    obstacle_threshold: float = 20.0  # IR reading above which something is ahead (simulated-response units, ~11 cm)
     turn_steps: int = 4  # control steps a random turn lasts
 
     @classmethod
