@@ -53,7 +53,8 @@ def main() -> None:
     path = args.table / "q_table.json" if args.table.is_dir() else args.table
     table = QTable.load(path)
     print(f"{path}: {args.steps} steps per map under {args.profile}; the fake robot at {args.speed:g}x real time")
-    print(f"{'map':>14} {'deployed crashes/1000':>22} {'env crashes/1000':>17} {'latency p50 ms':>15} {'p99 ms':>8}")
+    print(f"{'map':>14} {'steps':>6} {'deployed crashes/1000':>22} {'env crashes/1000':>17} {'latency p50 ms':>15} {'p99 ms':>8}"
+          "   stopped by")  # fmt: skip
     latencies = []
     for scenario in args.maps:
         run, fake = deployed(table, scenario, args.profile, args.steps, args.speed, 0)
@@ -61,8 +62,9 @@ def main() -> None:
                        {**table.metadata.get("env", {}), "reality": args.profile})  # fmt: skip
         latencies += run.latencies
         summary = run.summary
-        print(f"{scenario:>14} {1000 * fake.crashes / max(run.steps, 1):>22.2f} {env.crashes_per_1000_steps.mean():>17.2f} "
-              f"{summary['latency_ms_p50']:>15.2f} {summary['latency_ms_p99']:>8.2f}")  # fmt: skip
+        print(f"{scenario:>14} {run.steps:>6} {1000 * fake.crashes / max(run.steps, 1):>22.2f} "
+              f"{env.crashes_per_1000_steps.mean():>17.2f} {summary['latency_ms_p50']:>15.2f} {summary['latency_ms_p99']:>8.2f}"
+              f"   {summary['stopped_by']}")  # fmt: skip
     ms = np.array(latencies) * 1000
     print(f"control loop latency over {len(ms)} steps: p50 {np.percentile(ms, 50):.2f} ms, p90 {np.percentile(ms, 90):.2f} ms, "
           f"p99 {np.percentile(ms, 99):.2f} ms, max {ms.max():.2f} ms")  # fmt: skip

@@ -7,8 +7,9 @@ dies stops by itself. Around that:
 
 - a step on stale data is refused and the wheels stopped: no status of any kind for
   ``max_link_age`` seconds (the link is silent), no IR status for ``max_ir_age`` (the robot
-  sends one only when a reading moves by more than 15, so in open space its age grows), or,
-  for a task that sees, no frame for ``max_frame_age``;
+  sends one only when a reading moves by more than 15, so in open space none may come for
+  many seconds: only a long silence counts), or, for a task that sees, no frame for
+  ``max_frame_age``;
 - a watchdog thread stops the wheels when the loop stalls for more than two periods;
 - a failed link is retried with backoff (``reconnects`` times), and then ends the run with a
   :class:`~marl_robobo.robot.real.RobotLinkError`;
@@ -39,12 +40,13 @@ class StaleData(RuntimeError):
 
 @dataclass(frozen=True)
 class Limits:
-    """The loop's timing and safety limits, in seconds of the robot's clock."""
+    """The loop's timing (in seconds of the robot's clock) and its data-age limits (in seconds
+    of the wall clock: the link, the threads and the network live on it)."""
 
     period: float = 0.2  # s per control step, as in training
     clock: float = 1.0  # robot seconds per wall second: 1 on a real robot, a fake robot's speed
     max_link_age: float = 0.5  # s without any status from the robot
-    max_ir_age: float = 5.0  # s without an IR status (none comes while no reading moves by 15)
+    max_ir_age: float = 30.0  # s without an IR status: none comes while no reading moves by 15
     max_frame_age: float = 0.5  # s without a camera frame (tasks that see)
     reconnects: int = 3  # tries after a failed link, 0.5 s, 1 s, 2 s apart
     startup: float = 3.0  # s to wait for the first IR status (and frame)
@@ -86,9 +88,8 @@ class Deployment:
             pass  # a robot we cannot reach stops by itself when its last timed move ends
 
     def _ages(self) -> tuple[float, float, float]:
-        clock = self.limits.clock
         frame = self.robot.frame_age() if self.controller.needs_camera else 0.0
-        return self.robot.ir_age() * clock, frame * clock, self.robot.link_age() * clock
+        return self.robot.ir_age(), frame, self.robot.link_age()
 
     def _check_ages(self, ir_age: float, frame_age: float, link_age: float) -> None:
         limits = self.limits
