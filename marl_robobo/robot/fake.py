@@ -286,7 +286,7 @@ class FakeRobobo:
         touching = events.touched_solid(0)
         self.crashes += touching and not self._touching
         self._touching = touching
-        for unlock in [u for u in self._unlocks if u[0] <= self.world.time]:
+        for unlock in [u for u in self._unlocks if u[0] <= self.world.time + 1e-9]:  # time is a sum of substeps
             self._unlocks.remove(unlock)
             self.unlocks.append((self.world.time, unlock[2]))
             self._broadcast(wire.status("UNLOCK-MOVE", {"blockid": unlock[1]}))

@@ -75,7 +75,7 @@ def test_robobopys_own_client_connects_moves_and_reads(fake_factory):
         rob.moveWheelsByTime(40, 40, 1.0)  # blocking: returns on the robot's UNLOCK-MOVE
         (sent, ends), = fake.unlocks
         dt = fake.world.scenario.physics.dt
-        assert ends - 0.1 <= sent < ends - 0.1 + dt  # 100 ms before the move ends, to a physics substep
+        assert ends - 0.1 - 1e-9 <= sent < ends - 0.1 + dt  # 100 ms before the move ends, to a physics substep
         time.sleep(0.3)
         moved = np.hypot(fake.pose[0] - pose[0], fake.pose[1] - pose[1])
         assert moved > 0.05 and fake.commands[-1][1:] == (40, 40, 1.0)
