@@ -45,23 +45,31 @@ class HardwareCurve:
     exponent: float
     peak: float
 
+    @functools.cached_property
+    def floor_values(self) -> tuple[float, ...]:
+        return tuple(float(f) for f in self.floor)
+
     def __call__(self, nearest: np.ndarray, hit: np.ndarray) -> np.ndarray:
         d = np.maximum(nearest, MIN_DISTANCE)
         return np.rint(np.minimum(self.floor + np.where(hit, self.gain * d**-self.exponent, 0.0), self.peak))
 
-    def distance(self, readings: np.ndarray) -> np.ndarray:
-        """The distance (m) each of eight readings stands for; inf at or below the idle floor."""
-        excess = np.asarray(readings, dtype=float) - self.floor
-        with np.errstate(divide="ignore"):
-            return np.where(excess > 0, (np.maximum(excess, 1e-12) / self.gain) ** (-1.0 / self.exponent), np.inf)
 
 
-def simulated_equivalent(readings: np.ndarray, rays: int = 3) -> np.ndarray:
-    """Hardware readings as the simulated ``rays``-ray response would read the same distances
-    (a flat surface straight ahead, every ray hitting): what keeps a threshold chosen in
-    simulation at the same distance on the hardware curve."""
-    d = hardware_curve().distance(readings)
-    return np.where(np.isfinite(d), rays * SIM_GAIN * np.maximum(d, MIN_DISTANCE) ** -SIM_EXPONENT, 0.0)
+def simulated_equivalent(readings, rays: int = 3) -> list[float]:
+    """Eight hardware readings as the simulated ``rays``-ray response would read the distances
+    they stand for (a flat surface straight ahead, every ray hitting): what keeps a threshold
+    chosen in simulation at the same distance on the hardware curve. A reading at or under its
+    sensor's idle floor stands for nothing in range (0).
+
+    The distance of a reading is ``(excess / gain) ** (-1 / exponent)``, so the simulated
+    reading is ``rays * SIM_GAIN * (excess / gain) ** (SIM_EXPONENT / exponent)``, capped where
+    the distance reaches MIN_DISTANCE. Plain Python: for eight numbers it beats NumPy."""
+    curve = hardware_curve()
+    scale, power, top = rays * SIM_GAIN, SIM_EXPONENT / curve.exponent, MIN_DISTANCE**-SIM_EXPONENT
+    return [
+        scale * min((excess / curve.gain) ** power, top) if excess > 0 else 0.0
+        for excess in (float(r) - f for r, f in zip(readings, curve.floor_values))
+    ]
 
 
 @functools.cache

@@ -92,7 +92,7 @@ class IRStates:
 
     def calibrated(self, readings: np.ndarray) -> list[float]:
         """The readings in simulated-response units, where the thresholds are set."""
-        return (simulated_equivalent(readings) if self.response == "hardware" else readings).tolist()
+        return simulated_equivalent(readings) if self.response == "hardware" else readings.tolist()
 
     def strongest_by_group(self, readings: np.ndarray) -> dict[str, float]:
         """The highest calibrated reading of each group's sensors (0 for an empty group).
