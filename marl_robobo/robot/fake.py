@@ -101,6 +101,7 @@ class FakeRobobo:
         self.world = World(scenario, seed=seed, reality=_hardware_only(self.profile))
         self.world.reset()
         self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps
+        self.robot_id = robot_id  # None when the ports are given instead
         self.port = wire.control_port(robot_id) if robot_id is not None else (port or free_port_pair(host))
         self.video_port = self.port + wire.VIDEO_OFFSET
         self.jpeg_quality = self.profile.camera.jpeg_quality or 80

@@ -40,7 +40,7 @@ def turn_away_table(tmp_path) -> QTable:
 
 
 def connect(fake: FakeRobobo, camera: bool = False) -> RealRobobo:
-    return RealRobobo("127.0.0.1", fake.robot_id_used, timeout=10.0, camera=camera).connect()
+    return RealRobobo("127.0.0.1", fake.robot_id, timeout=10.0, camera=camera).connect()
 
 
 @pytest.fixture
@@ -48,9 +48,7 @@ def fake_factory():
     started = []
 
     def make(**kwargs) -> FakeRobobo:
-        robot_id = free_robot_id()
-        fake = FakeRobobo(kwargs.pop("scenario", "oa_obstacles"), robot_id=robot_id, speed=kwargs.pop("speed", SPEED), **kwargs)
-        fake.robot_id_used = robot_id
+        fake = FakeRobobo(kwargs.pop("scenario", "oa_obstacles"), robot_id=free_robot_id(), speed=kwargs.pop("speed", SPEED), **kwargs)
         started.append(fake.start())
         return fake
 
@@ -63,7 +61,7 @@ def test_robobopys_own_client_connects_moves_and_reads(fake_factory):
     from robobopy.utils.IR import IR
 
     fake = fake_factory(speed=1.0)
-    rob = robobopy.Robobo("127.0.0.1", robot_id=fake.robot_id_used)
+    rob = robobopy.Robobo("127.0.0.1", robot_id=fake.robot_id)
     rob.connect()
     try:
         deadline = time.monotonic() + 3
