@@ -290,65 +290,39 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
     drops stops by itself; stale data stops the wheels and ends the run; Ctrl-C stops the
     motors before exiting.
     """
-    import contextlib
-    import json
-
     from marl_robobo.learning import QTable, QTableMismatch
-    from marl_robobo.robot.controller import TableController
-    from marl_robobo.robot.deploy import Deployment, Limits, StaleData
-    from marl_robobo.robot.real import RealRobobo, RobotLinkError
+    from marl_robobo.robot.deploy import deploy as run
+    from marl_robobo.robot.deploy import parse_robot
+    from marl_robobo.robot.real import RobotLinkError
 
+    try:
+        _, _, scenario = parse_robot(robot)
+        if scenario:
+            load_scenario(scenario)  # a bad scenario is named before anything starts
+    except (KeyError, FileNotFoundError, ValueError) as err:
+        raise click.BadParameter(str(err).strip("'\""), param_hint="--robot") from None
     path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
     try:
-        controller = TableController(QTable.load(path), seed=seed)
-    except (FileNotFoundError, QTableMismatch, ValueError) as err:
+        table = QTable.load(path)
+    except (FileNotFoundError, QTableMismatch) as err:
         raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
-    host, _, rest = robot.partition(":")
-    with contextlib.ExitStack() as stack:
-        clock, fake = 1.0, None
-        if host == "sim":
-            from marl_robobo.robot.fake import FakeRobobo, free_robot_id
-
-            robot_id = free_robot_id()
-            fake = stack.enter_context(FakeRobobo(_load(rest or "oa_obstacles"), profile, robot_id=robot_id, speed=speed, seed=seed))
-            host, clock = "127.0.0.1", speed
-        else:
-            try:
-                robot_id = int(rest) if rest else 0
-            except ValueError:
-                raise click.BadParameter(f"expected HOST[:ROBOT_ID] with an integer id, got {robot!r}", param_hint="--robot") from None
-        if log_dir:
-            log_dir.mkdir(parents=True, exist_ok=True)
-        try:
-            link = RealRobobo(host, robot_id, camera=controller.needs_camera).connect()
-        except RobotLinkError as err:
-            raise click.ClickException(str(err)) from None
-        stack.callback(link.close)
-        run = Deployment(controller, link, log_dir / "deploy.csv" if log_dir else None, Limits(clock=clock))
-        bar = stack.enter_context(tqdm(total=steps, desc="deploy", unit="step"))
+    with tqdm(total=steps, desc="deploy", unit="step") as bar:
 
         def display(deployment, row):
             bar.set_postfix_str(f"{row['state']} -> {row['action']} ({row['left']}, {row['right']}); "
                                 f"IR {row['ir_age']:.2f} s, link {row['link_age']:.2f} s old")  # fmt: skip
             bar.update()
 
-        code = 0
         try:
-            run.run(steps, display)
-        except KeyboardInterrupt:
-            code = 130
-        except (StaleData, RobotLinkError):
-            code = 1
-        bar.close()
-        summary = run.summary
-        if fake is not None:
-            fake.wait_for(lambda: fake.commands and fake.commands[-1][1:3] == (0, 0))  # the stop is on its way
-            summary["simulated_crashes"] = fake.crashes
-            summary["crashes_per_1000_steps"] = 1000.0 * fake.crashes / max(run.steps, 1)
-            summary["last_wheel_command"] = list(fake.commands[-1][1:3]) if fake.commands else None
-        if log_dir:
-            (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        click.echo("\n".join(f"{k}: {v}" for k, v in summary.items()))
+            summary = run(table, robot, steps, log_dir, profile, speed, seed, display)
+        except (QTableMismatch, ValueError) as err:
+            raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
+        except (KeyError, FileNotFoundError) as err:
+            raise click.BadParameter(str(err).strip("'\""), param_hint="--profile") from None
+        except RobotLinkError as err:
+            raise click.ClickException(str(err)) from None
+    click.echo("\n".join(f"{k}: {v}" for k, v in summary.items()))
+    code = {"finished": 0, "interrupted": 130, "stopped": 1}[summary["outcome"]]
     if code:
         raise SystemExit(code)
 

@@ -20,7 +20,9 @@ dies stops by itself. Around that:
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import json
 import math
 import threading
 import time
@@ -183,3 +185,63 @@ class Deployment:
             "latency_ms_p99": float(np.percentile(latencies, 99)) if len(latencies) else math.nan,
             "watchdog_stops": self._watchdog_stops,
         }  # fmt: skip
+
+
+def parse_robot(robot: str) -> tuple[str, int | None, str | None]:
+    """``HOST[:ROBOT_ID]`` -> (host, robot id, None); ``sim:SCENARIO`` -> ("sim", None, scenario)."""
+    host, _, rest = robot.partition(":")
+    if host == "sim":
+        return host, None, rest or "oa_obstacles"
+    if not host:
+        raise ValueError(f"expected HOST[:ROBOT_ID] or sim:SCENARIO, got {robot!r}")
+    try:
+        return host, int(rest) if rest else 0, None
+    except ValueError:
+        raise ValueError(f"expected HOST[:ROBOT_ID] with an integer id, got {robot!r}") from None
+
+
+def deploy(
+    table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
+    seed: int = 0, display=None, faults=None, limits: Limits | None = None,
+) -> dict:  # fmt: skip
+    """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
+    fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
+    the summary, its ``outcome`` ``"finished"``, ``"interrupted"`` (Ctrl-C) or ``"stopped"``
+    (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv`` and
+    ``summary.json`` into ``log_dir``. The readings are taken to follow the hardware IR curve,
+    or the fake robot's. A robot that cannot be reached raises :class:`RobotLinkError`."""
+    host, robot_id, scenario = parse_robot(robot)
+    with contextlib.ExitStack() as stack:
+        fake = None
+        if host == "sim":
+            from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
+
+            robot_id = free_robot_id()
+            fake = stack.enter_context(FakeRobobo(scenario, profile, robot_id=robot_id, speed=speed, seed=seed,
+                                                  faults=faults or Faults()))  # fmt: skip
+            host = "127.0.0.1"
+        response = fake.world.scenario.ir.response if fake else "hardware"
+        controller = TableController(table, response=response, seed=seed)
+        limits = limits or Limits(clock=speed if fake else 1.0)
+        if log_dir:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        link = RealRobobo(host, robot_id, camera=controller.needs_camera).connect()
+        stack.callback(link.close)
+        run = Deployment(controller, link, log_dir / "deploy.csv" if log_dir else None, limits)
+        outcome = "finished"
+        try:
+            run.run(steps, display)
+        except KeyboardInterrupt:
+            outcome = "interrupted"
+        except (StaleData, RobotLinkError):
+            outcome = "stopped"
+        summary = {"outcome": outcome, **run.summary}
+        if fake is not None:
+            fake.wait_for(lambda: fake.commands and fake.commands[-1][1:3] == (0, 0))  # the stop is on its way
+            summary.update(simulated_crashes=fake.crashes, crashes_per_1000_steps=1000.0 * fake.crashes / max(run.steps, 1),
+                           last_wheel_command=list(fake.commands[-1][1:3]) if fake.commands else None)  # fmt: skip
+            if fake.dropped_at is not None and fake.stopped_at is not None:
+                summary["link_lost_to_wheels_still_s"] = fake.stopped_at - fake.dropped_at
+    if log_dir:
+        (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary

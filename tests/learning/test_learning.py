@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from marl_robobo.learning import (
-    ConstantEpsilon, ExponentialEpsilon, LinearEpsilon, QLearningAgent, QTable, QTableMismatch, SarsaAgent,
+    ConstantEpsilon,
+    ExponentialEpsilon,
+    LinearEpsilon,
+    QLearningAgent,
+    QTable,
+    QTableMismatch,
+    SarsaAgent,
 )  # fmt: skip
 
 

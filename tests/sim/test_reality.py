@@ -1,7 +1,6 @@
 """Reality profiles: each perturbation alone does what its name says, nominal changes nothing,
 same seed gives the same draws, and bad profiles are refused with the file and the key."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -11,8 +10,16 @@ from marl_robobo.envs import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.sim import IR_NAMES, BlobDetector, ScenarioError, World, load_scenario
 from marl_robobo.sim.geometry import IR_SENSORS
 from marl_robobo.sim.reality import (
-    NOMINAL, ActuationReality, CameraReality, IRReality, RealityEpisode, RealityProfile, RealityRanges, builtin_profiles,
-    load_reality, parse_reality,
+    NOMINAL,
+    ActuationReality,
+    CameraReality,
+    IRReality,
+    RealityEpisode,
+    RealityProfile,
+    RealityRanges,
+    builtin_profiles,
+    load_reality,
+    parse_reality,
 )  # fmt: skip
 from marl_robobo.sim.sensors import max_reading
 

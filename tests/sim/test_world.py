@@ -7,8 +7,7 @@ import pickle
 import numpy as np
 import pytest
 
-from marl_robobo.sim import World, load_scenario
-from marl_robobo.sim import geometry
+from marl_robobo.sim import World, geometry, load_scenario
 from marl_robobo.sim.geometry import robot_outline
 from marl_robobo.sim.scenario import RobotSpec
 
