@@ -66,10 +66,14 @@ def draw_reality(world, task, profile: RealityProfile, ranges: RealityRanges, rn
 
 def controller_record(actions, ir: IRStates, blobs=None, detector=None) -> dict:
     """What a script without this library needs to run a table: each action's wheel commands
-    (and whether it spins in place half of the time), and the perception settings."""
+    (and whether it spins in place half of the time), and the perception settings: the IR
+    groups, priority and threshold (in simulated-response units, a distance: see
+    :mod:`marl_robobo.tasks.perception` for the hardware curve's conversion), the blob settings
+    and colour thresholds."""
+    keep = ("threshold", "priority", *IRStates.GROUPS)
     record = {
         "actions": {a.name: {"left": a.left, "right": a.right, "spin": a.spin} for a in actions},
-        "ir": {f.name: getattr(ir, f.name) for f in dataclasses.fields(ir) if f.init},
+        "ir": {name: getattr(ir, name) for name in keep},
         "ir_order": list(IR_NAMES),
     }
     if blobs is not None:
