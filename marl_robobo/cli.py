@@ -228,8 +228,8 @@ def transfer(runs, profiles, episodes, steps, seed, workers, out):
     try:
         table = run(list(runs), profiles, episodes, steps, seed, workers)
     except (KeyError, FileNotFoundError, ValueError) as err:
-        known = ", ".join(builtin_profiles())
-        raise click.UsageError(f"{str(err).strip(chr(39) + chr(34))} (built-in profiles: {known})") from None
+        message = str(err).strip("'\"")
+        raise click.UsageError(f"{message} (built-in profiles: {', '.join(builtin_profiles())})") from None
     table.to_csv(out / "transfer.csv", index=False)
     correlations = rank_correlations(table)
     correlations.to_csv(out / "transfer_correlation.csv", index=False)
