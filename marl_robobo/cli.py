@@ -271,6 +271,8 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
         fake.serve_forever()
     except KeyboardInterrupt:
         click.echo(f"stopped after {fake.steps} physics steps, {fake.crashes} crashes")
+    except OSError as err:
+        raise click.ClickException(f"cannot serve on {host}:{fake.port} or {fake.video_port}: {err.strerror}") from None
 
 
 @main.command()

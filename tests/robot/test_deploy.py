@@ -170,3 +170,13 @@ def test_sigint_stops_the_motors(tmp_path):
             process.kill()
     assert process.returncode == 130, err
     assert "interrupted (Ctrl-C): wheels stopped" in out and "last_wheel_command: [0, 0]" in out
+
+
+def test_fake_robobo_names_a_port_in_use(fake_factory):
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    fake = fake_factory()
+    result = CliRunner().invoke(main, ["fake-robobo", "--robot-id", str(fake.robot_id)])
+    assert result.exit_code == 1 and f"cannot serve on 127.0.0.1:{fake.port}" in result.output
