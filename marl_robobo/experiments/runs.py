@@ -27,9 +27,10 @@ def epoch_seed(seed: int, epoch: int, stream: int = 0) -> int:
     return int(np.random.SeedSequence([seed, epoch, stream]).generate_state(1)[0])
 
 
-def run_dir_name(protocol: Protocol, seed: int) -> str:
-    """The folder name of one run: ``<protocol>__seed<N>``, as the CLI and ``reproduce`` write it."""
-    return f"{protocol.name}__seed{seed}"
+def run_dir_name(protocol: Protocol, seed: int, setting: str | None = None) -> str:
+    """The folder name of one run: ``<protocol>__seed<N>``, as the CLI and ``reproduce`` write it,
+    or ``<protocol>__<setting>__seed<N>`` for one setting of a sweep."""
+    return f"{protocol.name}__{setting}__seed{seed}" if setting else f"{protocol.name}__seed{seed}"
 
 
 class RunDirectory:

@@ -27,7 +27,7 @@ import pandas as pd
 from marl_robobo.experiments.engine import Failure, run_jobs
 from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
 from marl_robobo.experiments.protocols import ENVS, Protocol
-from marl_robobo.experiments.runs import jsonable, load_tables
+from marl_robobo.experiments.runs import jsonable, load_tables, run_dir_name
 from marl_robobo.experiments.training import train
 from marl_robobo.sim.scenario import parse_record
 
@@ -138,7 +138,7 @@ def _job(protocol: Protocol, setting: dict, seed: int, out: str, epochs, steps, 
     spec = apply_settings(protocol, setting)
     if epochs or steps:
         spec = spec.scaled(epochs, steps)
-    run_dir = Path(out) / "runs" / f"{spec.name}__{setting_slug(setting)}__seed{seed}"
+    run_dir = Path(out) / "runs" / run_dir_name(spec, seed, setting_slug(setting))
     train(spec, seed, run_dir, progress=False)
     ev = spec.evaluation
     scenarios = list(scenarios or ev.scenarios or dict.fromkeys(s.scenario for s in spec.stages))

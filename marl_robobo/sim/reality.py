@@ -135,8 +135,6 @@ def _check_profile(profile: RealityProfile) -> None:
         for i, name in enumerate(getattr(profile.ir, key)):
             if name not in IR_NAMES:
                 raise ScenarioError(profile.source, f"ir.{key}[{i}]", "an IR sensor name: " + ", ".join(IR_NAMES), name)
-    if profile.camera.jpeg_quality < 0:
-        raise ScenarioError(profile.source, "camera.jpeg_quality", "0 (off) or a quality in 1..100", profile.camera.jpeg_quality)
 
 
 def parse_reality(text: str, source: str = "<memory>") -> RealityProfile:
