@@ -35,12 +35,15 @@ action, a float step above the others.)
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from marl_robobo.learning import QTable
+from marl_robobo.learning.qtable import write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -97,18 +100,32 @@ class PolicyScorer:
         return (eaten / steps if env.scenario.food.count else env.coverage.share), crashes
 
 
-def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None) -> tuple[QTable, pd.DataFrame]:
+def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None,
+           state_file: Path | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
     """The restarts' greedy policies, improved by coordinate ascent from the best-scoring one
     down until one reaches ``target``, and the best of the improved ones (see the module's
-    docstring); returns the refined table and one row per scored policy."""
+    docstring); returns the refined table and one row per scored policy. With ``state_file``,
+    every finished climb is saved there, and climbs found there are not made again (scores
+    are deterministic, so a resumed refinement ends where an uninterrupted one does)."""
     rows, restart_scores = [], []
     for k, table in enumerate(tables):
         restart_scores.append(scorer(table.values.argmax(axis=1)))
         rows.append({"phase": "restart", "restart": k, "round": -1, "state": "", "action": "", "score": restart_scores[-1]})
     climbs: dict[int, tuple[float, QTable]] = {}
+    saved = json.loads(state_file.read_text()) if state_file is not None and state_file.exists() else {"climbs": []}
     for k in sorted(range(len(tables)), key=lambda k: -restart_scores[k]):
-        climbed = _ascend(tables[k], k, scorer, rounds, rows)
-        climbs[k] = (scorer(climbed.values.argmax(axis=1)), climbed)
+        if saved["climbs"] and saved["climbs"][0]["restart"] == k:
+            climb = saved["climbs"].pop(0)
+            rows += climb["rows"]
+            climbs[k] = (climb["score"], QTable.from_dict(climb["table"], str(state_file)))
+        else:
+            climbed = _ascend(tables[k], k, scorer, rounds, rows)
+            climbs[k] = (scorer(climbed.values.argmax(axis=1)), climbed)
+            if state_file is not None:
+                done = [{"restart": j, "score": score, "table": table.to_dict(),
+                         "rows": [r for r in rows if r["phase"] == "round" and r["restart"] == j]}
+                        for j, (score, table) in climbs.items()]  # fmt: skip
+                write_json_atomic(state_file, {"climbs": done})
         if bar is not None:
             bar.update()
         if climbs[k][0] >= target:

@@ -5,11 +5,22 @@ epoch, and per agent in predator-prey), the latest tables (``q_table.json``, or 
 ``q_table_<agent>.json`` per learning robot in predator-prey) and ``checkpoint.json``. A
 protocol with an active ``[refine]`` table trains each restart into ``restart<k>/`` and writes
 the refined table, every restart's metrics and ``refine.csv``.
+
+A run advances as one step: ``checkpoint.json``, written atomically, holds everything of the
+last completed epoch (the tables and the metrics so far), and the other files are copies of it,
+rewritten from it on resume. A kill at any point leaves either epoch k or epoch k + 1, whole.
+One process at a time writes a run folder: :func:`locked` refuses a second, naming the first.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import re
+import shutil
+import socket
+import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -62,14 +73,76 @@ def load_tables(run_dir: str | Path) -> dict[str, QTable]:
     return tables
 
 
+PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def check_plain_name(name: str, what: str = "a protocol name") -> str:
+    """``name`` if it can name a folder inside another (no separators, no leading dot)."""
+    if not isinstance(name, str) or not PLAIN_NAME.fullmatch(name):
+        raise ValueError(f"{what} must be letters, digits, '_', '.' and '-' (not starting with '.' or '-'), got {name!r}")
+    return name
+
+
+class RunLocked(RuntimeError):
+    """Another process is writing the run folder."""
+
+
+LOCK_NAME = ".lock"
+
+
+@contextmanager
+def locked(run: RunDirectory):
+    """Hold the run folder's lock for the block: a second writer, in this process or another,
+    is refused with a :class:`RunLocked` that names the holder. The operating system releases
+    the lock when its holder dies, however it dies."""
+    import fcntl
+
+    run.path.mkdir(parents=True, exist_ok=True)
+    fd = os.open(run.path / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.read(fd, 500).decode("utf-8", "replace").strip() or "another process"
+        os.close(fd)
+        raise RunLocked(f"{run.path} is being written by {holder}; wait for it to end, or train into another --out") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"process {os.getpid()} on {socket.gethostname()} since {time.strftime('%Y-%m-%d %H:%M:%S')}".encode())
+        yield
+    finally:
+        os.ftruncate(fd, 0)
+        os.close(fd)  # closing the descriptor releases the lock
+
+
+def clean_temporaries(folder: Path) -> None:
+    """Remove the ``.*.tmp`` files an interrupted atomic write leaves behind."""
+    for stray in folder.rglob(".*.tmp"):
+        stray.unlink(missing_ok=True)
+
+
+def clear_run(run: RunDirectory) -> None:
+    """Empty a run folder of everything a run wrote (its lock stays, held by the caller)."""
+    for entry in run.path.iterdir():
+        if entry.name == LOCK_NAME:
+            continue
+        shutil.rmtree(entry) if entry.is_dir() and not entry.is_symlink() else entry.unlink()
+
+
 def open_run(run: RunDirectory, config: dict, resume: bool) -> dict | None:
     """The checkpoint of a resumable run of this configuration in ``run``; or, starting
-    afresh, None, with the directory made and the configuration written."""
+    afresh, None, with the folder emptied (``resume`` False) or made, and the configuration
+    written. Call it holding the folder's lock."""
+    run.path.mkdir(parents=True, exist_ok=True)
+    clean_temporaries(run.path)
     if resume and run.checkpoint.exists():
         if json.loads(run.config.read_text()) != config:
-            raise ValueError(f"{run.path} holds a run of another configuration; use another directory or resume=False")
+            raise ValueError(f"{run.path} holds a run of another configuration; train into another --out, or start it again with --fresh")
         return json.loads(run.checkpoint.read_text())
-    run.path.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        clear_run(run)
+    else:  # no checkpoint: nothing completed, start clean
+        for leftover in (run.metrics, run.checkpoint, *run.path.glob("q_table*.json")):
+            leftover.unlink(missing_ok=True)
     write_json_atomic(run.config, config)
     return None
 

@@ -20,7 +20,7 @@ import pandas as pd
 from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
 from marl_robobo.experiments.protocols import Protocol, make_env
 from marl_robobo.experiments.refinement import PolicyScorer, RefineSpec, refine
-from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, open_run, table_file
+from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, locked, open_run, table_file
 from marl_robobo.experiments.single_agent import run_epoch
 from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
 from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
@@ -72,24 +72,64 @@ def train(
     """Run a protocol for one seed into ``out_dir``; returns the per-epoch metrics.
 
     With ``resume`` and a checkpoint of the same configuration in ``out_dir``, the completed
-    epochs are kept and training goes on from the next one. ``stop_after`` ends the run after
-    that many epochs in all (as an interruption would), leaving it resumable. ``label`` names
-    the progress bar.
+    epochs are kept and training goes on from the next one, to the same end, bit for bit, as a
+    run never interrupted; without it the folder is emptied first. ``stop_after`` ends the run
+    after that many epochs in all (as an interruption would), leaving it resumable. ``label``
+    names the progress bar. A folder another process is writing is refused (:class:`RunLocked`).
     """
+    check_seed(seed)
+    run = RunDirectory(out_dir)
+    with locked(run):
+        if protocol.refine.active:
+            return _train_refined(protocol, seed, run, resume, progress, stop_after)
+        return _train(protocol, seed, run, resume, progress, stop_after, label)
+
+
+def check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"a run's seed must be a whole number >= 0, got {seed!r}")
+    return int(seed)
+
+
+def _commit(run: RunDirectory, completed: int, tables: dict[str, QTable], rows: list[dict], **extra) -> None:
+    """Epoch ``completed`` done: one atomic write of the checkpoint, which holds it all, then
+    the tables and metrics as their own files (rewritten from the checkpoint on resume)."""
+    checkpoint = {"completed_epochs": completed, "agents": list(tables), "tables": {n: t.to_dict() for n, t in tables.items()},
+                  "metrics": rows, **extra}  # fmt: skip
+    write_json_atomic(run.checkpoint, checkpoint)
+    _write_views(run, checkpoint)
+
+
+def _write_views(run: RunDirectory, checkpoint: dict) -> dict[str, QTable]:
+    tables = {name: QTable.from_dict(data, str(run.checkpoint)) for name, data in checkpoint.get("tables", {}).items()}
+    for name, table in tables.items():
+        table.save(table_file(run, name))
+    if checkpoint.get("metrics"):
+        write_text_atomic(run.metrics, pd.DataFrame(checkpoint["metrics"]).to_csv(index=False))
+    return tables
+
+
+def _restore(run: RunDirectory, checkpoint: dict) -> tuple[int, list[dict], dict[str, QTable]]:
+    """The completed epochs, metrics rows and tables of a checkpoint, with the run's other files
+    made to match it again (a kill may have come between the checkpoint and them)."""
+    if "tables" not in checkpoint:  # written before checkpoints held the whole epoch
+        done = checkpoint["completed_epochs"]
+        rows = pd.read_csv(run.metrics).to_dict("records") if done else []
+        return done, rows, load_tables(run.path)
+    return checkpoint["completed_epochs"], list(checkpoint["metrics"]), _write_views(run, checkpoint)
+
+
+def _train(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None,
+           label: str | None) -> pd.DataFrame:  # fmt: skip
     from tqdm import tqdm
 
-    if protocol.refine.active:
-        return _train_refined(protocol, seed, out_dir, resume, progress, stop_after)
-    run = RunDirectory(out_dir)
     config = {"protocol": jsonable(dataclasses.asdict(protocol)), "seed": seed}
     rows: list[dict] = []
     tables: dict[str, QTable] = {}
     done = 0
     checkpoint = open_run(run, config, resume)
     if checkpoint is not None:
-        done = checkpoint["completed_epochs"]
-        rows = pd.read_csv(run.metrics).to_dict("records") if done else []
-        tables = load_tables(run.path)
+        done, rows, tables = _restore(run, checkpoint)
 
     epochs = [(i, stage, k) for i, stage in enumerate(protocol.stages) for k in range(stage.epochs)]
     bar = tqdm(total=sum(stage.steps for _, stage, _ in epochs), initial=sum(stage.steps for _, stage, _ in epochs[:done]),
@@ -119,22 +159,21 @@ def train(
             rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
         for name, learner in learners.items():
             learner.table.metadata.update(table_metadata(protocol, seed, epoch + 1, env, name))
-            learner.table.save(table_file(run, name))
-        write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
-        write_json_atomic(run.checkpoint, {"completed_epochs": epoch + 1, "agents": list(learners)})
+        _commit(run, epoch + 1, {name: learner.table for name, learner in learners.items()}, rows)
         bar.update(stage.steps)
     bar.close()
     return pd.DataFrame(rows)
 
 
-def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
+def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
     """Every restart's Q-learning run, then rollout refinement (see :mod:`marl_robobo.experiments.refinement`);
-    returns every restart's per-epoch metrics, ``restart`` naming the restart."""
+    returns every restart's per-epoch metrics, ``restart`` naming the restart. The refinement
+    keeps its progress in ``refine_state.json`` after every restart it climbs from."""
     from tqdm import tqdm
 
-    run = RunDirectory(out_dir)
     checkpoint = open_run(run, {"protocol": jsonable(dataclasses.asdict(protocol)), "seed": seed}, resume)
     if checkpoint is not None and checkpoint.get("refined"):
+        _restore(run, checkpoint)
         return pd.read_csv(run.metrics)
     spec, plain = protocol.refine, dataclasses.replace(protocol, refine=RefineSpec())
     frames, tables = [], []
@@ -142,29 +181,29 @@ def _train_refined(protocol: Protocol, seed: int, out_dir, resume: bool, progres
         left = None if stop_after is None else stop_after - k * protocol.total_epochs
         if left is not None and left <= 0:
             break
-        restart_dir = run.path / f"restart{k}"
+        restart_dir = RunDirectory(run.path / f"restart{k}")
         restart_seed = seed if k == 0 else epoch_seed(seed, k, 90)
-        metrics = train(plain, restart_seed, restart_dir, resume, progress, left, f"{protocol.name} seed {seed} restart {k}")
+        with locked(restart_dir):
+            metrics = _train(plain, restart_seed, restart_dir, resume, progress, left, f"{protocol.name} seed {seed} restart {k}")
         frames.append(metrics.assign(seed=seed, restart=k))
         if len(metrics) < protocol.total_epochs:
             break
-        tables.append(load_tables(restart_dir)[SINGLE])
+        tables.append(load_tables(restart_dir.path)[SINGLE])
     if not frames:
         return pd.DataFrame()
     metrics = pd.concat(frames, ignore_index=True)
-    write_text_atomic(run.metrics, metrics.to_csv(index=False))
     if len(tables) < spec.restarts:  # interrupted: resuming goes on from here
+        write_text_atomic(run.metrics, metrics.to_csv(index=False))
         return metrics
     scenarios = list(dict.fromkeys(stage.scenario for stage in protocol.stages))
     scorer = PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
                           [epoch_seed(seed, j, 91) for j in range(spec.starts)], spec.steps, spec.crash_cost)  # fmt: skip
     bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
                file=sys.stderr, leave=False)  # fmt: skip
-    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar)
+    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json")
     bar.close()
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0]))
-    table.save(run.table)
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
-    write_json_atomic(run.checkpoint, {"completed_epochs": protocol.total_epochs, "agents": [SINGLE], "refined": True})
+    _commit(run, protocol.total_epochs, {SINGLE: table}, metrics.to_dict("records"), refined=True)
+    (run.path / "refine_state.json").unlink(missing_ok=True)
     return metrics
-

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,37 +79,71 @@ class QTable:
     @classmethod
     def load(cls, path: str | Path) -> "QTable":
         path = Path(path)
+        if path.is_dir():
+            raise QTableMismatch(f"{path}: a folder, not a Q-table file (a run folder's table is {path / 'q_table.json'})")
         try:
-            data = json.loads(path.read_text())
+            data = json.loads(path.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError:
+            raise QTableMismatch(f"{path}: not a Q-table (not UTF-8 text)") from None
         except json.JSONDecodeError as err:
             raise QTableMismatch(f"{path}: not a JSON Q-table ({err})") from None
+        return cls.from_dict(data, str(path))
+
+    @classmethod
+    def from_dict(cls, data, source: str = "<memory>") -> "QTable":
+        """A table from what :meth:`to_dict` gives, checked: labels are strings, values a full
+        grid of finite numbers."""
         if not isinstance(data, dict) or data.get("format") != FORMAT:
-            raise QTableMismatch(f"{path}: not a {FORMAT} file")
+            raise QTableMismatch(f"{source}: not a {FORMAT} file")
         missing = [k for k in ("task", "states", "actions", "values") if k not in data]
         if missing:
-            raise QTableMismatch(f"{path}: missing {', '.join(missing)}")
-        return cls(
-            data["task"], data["states"], data["actions"], np.array(data["values"], dtype=float),
-            data.get("hyperparameters", {}), data.get("metadata", {}),
-        )  # fmt: skip
+            raise QTableMismatch(f"{source}: missing {', '.join(missing)}")
+        for key in ("states", "actions"):
+            labels = data[key]
+            if not isinstance(labels, list) or not labels or not all(isinstance(x, str) for x in labels):
+                raise QTableMismatch(f"{source}: {key}: expected a non-empty list of names, got {labels!r:.80}")
+        values = data["values"]
+        shape = (len(data["states"]), len(data["actions"]))
+        rows_ok = isinstance(values, list) and len(values) == shape[0] and all(isinstance(r, list) and len(r) == shape[1] for r in values)
+        if not rows_ok:
+            raise QTableMismatch(f"{source}: values: expected {shape[0]} rows of {shape[1]} numbers (states x actions)")
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for row in values for v in row):
+            raise QTableMismatch(f"{source}: values: expected numbers only")
+        array = np.array(values, dtype=float)
+        if not np.isfinite(array).all():
+            s, a = np.argwhere(~np.isfinite(array))[0]
+            raise QTableMismatch(f"{source}: values: {array[s, a]} for state {data['states'][s]!r}, action "
+                                 f"{data['actions'][a]!r}; a Q-table holds finite numbers")  # fmt: skip
+        return cls(data["task"], data["states"], data["actions"], array, data.get("hyperparameters", {}), data.get("metadata", {}))
+
+
+def _plain(value):
+    """numpy scalars as the Python numbers JSON writes."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
 def write_json_atomic(path: str | Path, data) -> Path:
     """Write JSON so that an interruption leaves either the old file or the new one, whole."""
-    return write_text_atomic(path, json.dumps(data, indent=1) + "\n")
+    return write_text_atomic(path, json.dumps(data, indent=1, default=_plain) + "\n")
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write text to a temporary file beside ``path`` (``.<name>.<random>.tmp``), then rename it
+    over ``path``. The file gets the usual permissions (0644 under the common umask), not the
+    owner-only ones of a temporary file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path

@@ -50,7 +50,8 @@ def test_training_writes_the_run_directory(tmp_path):
 def test_resume_after_an_interruption_ends_as_an_uninterrupted_run(tmp_path):
     whole = train(tiny("foraging"), seed=5, out_dir=tmp_path / "whole", progress=False)
     train(tiny("foraging"), seed=5, out_dir=tmp_path / "cut", progress=False, stop_after=1)
-    assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text()) == {"completed_epochs": 1, "agents": ["agent"]}
+    checkpoint = json.loads((tmp_path / "cut" / "checkpoint.json").read_text())
+    assert (checkpoint["completed_epochs"], checkpoint["agents"], len(checkpoint["metrics"])) == (1, ["agent"], 1)
     resumed = train(tiny("foraging"), seed=5, out_dir=tmp_path / "cut", progress=False)
     pd.testing.assert_frame_equal(whole, resumed)
     a, b = (QTable.load(tmp_path / d / "q_table.json").values for d in ("whole", "cut"))
