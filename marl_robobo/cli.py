@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
@@ -12,9 +13,39 @@ from marl_robobo.sim.render import compose, save_video
 from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
 
 TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
+VIDEO_SUFFIXES = (".gif", ".mp4")
+
+# What a user's input can raise, anywhere below a command: each ends in one line, not a traceback.
+USER_ERRORS = (ValueError, KeyError, OSError, RuntimeError)
 
 
-@click.group()
+def message_of(err: BaseException) -> str:
+    """One line for an exception a user's input caused: a KeyError's own text (not its repr),
+    an OSError's file and reason."""
+    if isinstance(err, KeyError) and err.args:
+        text = str(err.args[0])
+    elif isinstance(err, OSError) and err.strerror:
+        text = f"{err.filename}: {err.strerror}" if err.filename else err.strerror
+    else:
+        text = str(err) or type(err).__name__
+    return " ".join(text.split())
+
+
+class _Commands(click.Group):
+    """The command group: a user error raised inside a command is shown as ``Error: <one line>``
+    with exit status 1 (set MARL_ROBOBO_TRACEBACK=1 to see the traceback instead)."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except USER_ERRORS as err:
+            if os.environ.get("MARL_ROBOBO_TRACEBACK"):
+                raise
+            raise click.ClickException(message_of(err)) from None
+
+
+@click.group(cls=_Commands)
+@click.version_option(package_name="marl_robobo")
 def main() -> None:
     """Learn Robobo behaviours in simulation and carry them to real robots."""
 
@@ -55,11 +86,11 @@ def scenarios() -> None:
 
 @main.command()
 @click.argument("scenario", default="predator_prey")
-@click.option("--steps", default=150, show_default=True, help="Control steps to simulate.")
-@click.option("--seed", default=0, show_default=True)
+@click.option("--steps", type=click.IntRange(1), default=150, show_default=True, help="Control steps to simulate.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--level", type=click.IntRange(1, 5), default=4, show_default=True, help="Wanderer difficulty level.")
-@click.option("--size", default=360, show_default=True, help="Pixels along the arena's longer side.")
-@click.option("--fps", default=10.0, show_default=True)
+@click.option("--size", type=click.IntRange(64, 4096), default=360, show_default=True, help="Pixels along the arena's longer side.")
+@click.option("--fps", type=click.FloatRange(0, 120, min_open=True), default=10.0, show_default=True, help="Frames per second of the video.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/rollout.gif"), show_default=True)
 def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: float, out: Path) -> None:
     """Drive every robot of SCENARIO with the scripted wanderer and save a GIF or MP4.
@@ -67,6 +98,7 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
     SCENARIO is a built-in name (see `marl-robobo scenarios`) or the path of a .toml file.
     The video shows the top-down view with each robot's camera frame beside it.
     """
+    _check_video(out)
     world = World(_load(scenario), seed=seed)
     world.reset()
     drivers = [Wanderer.level(level) for _ in world.robots]
@@ -83,7 +115,7 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
 
 @main.command()
 @click.argument("protocol")
-@click.option("--seed", "seeds", type=int, multiple=True, help="Seed of a run; repeat for several. Default: --seeds.")
+@click.option("--seed", "seeds", type=click.IntRange(0), multiple=True, help="Seed of a run; repeat for several. Default: --seeds.")
 @click.option("--seeds", "n_seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1, when no --seed is given.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs"), show_default=True)
 @click.option("--epochs", type=click.IntRange(1), help="Cut every stage to this many epochs.")
@@ -106,6 +138,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers
     spec = _load_protocol(protocol)
     if epochs or steps:
         spec = spec.scaled(epochs, steps)
+    _check_writable(out)
     runs = []
     seeds = list(seeds or range(n_seeds))
     jobs = [(spec, seed, out / run_dir_name(spec, seed), not fresh, workers == 1) for seed in seeds]
@@ -170,7 +203,7 @@ def _cotraining_curves(metrics):
 @click.option("--scenario", required=True, help="Scenario name or .toml file, trained on or not.")
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
 @click.option("--steps", type=click.IntRange(1), default=1000, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
 def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_options, out):
@@ -183,6 +216,8 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
     from marl_robobo.experiments.evaluation import evaluate_chase
     from marl_robobo.learning import QTableMismatch
 
+    if out:
+        _check_writable(out.parent)
     try:
         if task == "predator_prey":
             tables, options = _driver(task, policy, table_path, env_options)
@@ -191,7 +226,7 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
             chosen, options = _driver(task, policy, table_path, env_options)
             table = run(chosen, task, _load(scenario), episodes, steps, seed, options)
     except (QTableMismatch, KeyError) as err:
-        raise click.UsageError(str(err).strip("'\"")) from None
+        raise click.UsageError(message_of(err)) from None
     click.echo("mean over episodes:\n" + _summary(table).to_string())
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -228,8 +263,9 @@ def transfer(runs, profiles, episodes, steps, seed, workers, out):
     try:
         table = run(list(runs), profiles, episodes, steps, seed, workers)
     except (KeyError, FileNotFoundError, ValueError) as err:
-        message = str(err).strip("'\"")
+        message = message_of(err)
         raise click.UsageError(f"{message} (built-in profiles: {', '.join(builtin_profiles())})") from None
+    out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "transfer.csv", index=False)
     correlations = rank_correlations(table)
     correlations.to_csv(out / "transfer_correlation.csv", index=False)
@@ -264,7 +300,7 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
     try:
         fake = FakeRobobo(_load(scenario), profile, host, port, None if port else robot_id, speed, seed, faults)
     except (KeyError, FileNotFoundError, ValueError) as err:
-        raise click.BadParameter(str(err).strip("'\""), param_hint="--profile") from None
+        raise click.BadParameter(message_of(err), param_hint="--profile") from None
     click.echo(f"fake Robobo ({fake.profile.name}) in {fake.world.scenario.name}: ws://{host}:{fake.port}, video on "
                f"{fake.video_port}; Ctrl-C stops it")  # fmt: skip
     try:
@@ -302,7 +338,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
         if scenario:
             load_scenario(scenario)  # a bad scenario is named before anything starts
     except (KeyError, FileNotFoundError, ValueError) as err:
-        raise click.BadParameter(str(err).strip("'\""), param_hint="--robot") from None
+        raise click.BadParameter(message_of(err), param_hint="--robot") from None
     path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
     try:
         table = QTable.load(path)
@@ -320,7 +356,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
         except (QTableMismatch, ValueError) as err:
             raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
         except (KeyError, FileNotFoundError) as err:
-            raise click.BadParameter(str(err).strip("'\""), param_hint="--profile") from None
+            raise click.BadParameter(message_of(err), param_hint="--profile") from None
         except RobotLinkError as err:
             raise click.ClickException(str(err)) from None
     click.echo("\n".join(f"{k}: {v}" for k, v in summary.items()))
@@ -365,7 +401,7 @@ def sweep(protocol, sets, seed_text, random, epochs, steps, scenarios, episodes,
                 raise ValueError(f"expected KEY=V1,V2,..., got {text!r}")
             axes[resolve_key(spec, key.strip())] = parse_values(values)
         except (KeyError, ValueError) as err:
-            raise click.BadParameter(str(err).strip("'\""), param_hint="--set") from None
+            raise click.BadParameter(message_of(err), param_hint="--set") from None
     try:
         seeds = parse_seeds(seed_text)
     except ValueError as err:
@@ -375,7 +411,7 @@ def sweep(protocol, sets, seed_text, random, epochs, steps, scenarios, episodes,
     try:
         table = run(spec, axes, seeds, out, random, epochs, steps, list(scenarios) or None, episodes, workers, backend, address)
     except (KeyError, ValueError, ImportError) as err:
-        raise click.UsageError(str(err).strip("'\"")) from None
+        raise click.UsageError(message_of(err)) from None
     measures = measures_of(table)
     if measures:
         save_figure(plot_sweep(table, list(axes), measures), out / "sweep.png")
@@ -387,25 +423,34 @@ def sweep(protocol, sets, seed_text, random, epochs, steps, scenarios, episodes,
                + (f" and {out / 'sweep.png'}" if measures else ""))  # fmt: skip
 
 
+def _check_video(path: Path) -> None:
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise click.BadParameter(f"a video file ends in {' or '.join(VIDEO_SUFFIXES)}, got {str(path)!r}", param_hint="--out")
+    _check_writable(path.parent)
+
+
 def _check_writable(folder: Path) -> None:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise click.BadParameter(f"cannot write to {folder}: {err.strerror}", param_hint="--out") from None
+    """Fail now, not after the work, if ``folder`` cannot be made or written; makes nothing."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise click.BadParameter(f"{folder} is a file; a folder is needed here", param_hint="--out")
+    existing = next(p for p in (folder, *folder.parents) if p.exists() or p == Path(p.anchor) or p == Path("."))
+    if not existing.is_dir():
+        raise click.BadParameter(f"cannot write to {folder}: {existing} is a file", param_hint="--out")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise click.BadParameter(f"cannot write to {folder}: {existing} is not writable", param_hint="--out")
 
 
 @main.command()
 @click.argument("task", type=click.Choice(TASKS))
-@click.option("--table", "table_path", type=click.Path(exists=True, path_type=Path))
+@click.option("--table", "table_path", type=click.Path(exists=True, path_type=Path),
+              help="A q_table.json of `train`, or a run folder (predator-prey: every q_table_<agent>.json in it).")  # fmt: skip
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
 @click.option("--scenario", required=True)
 @click.option("--steps", type=click.IntRange(1), default=200, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment.")
-@click.option("--size", default=360, show_default=True)
+@click.option("--size", type=click.IntRange(64, 4096), default=360, show_default=True, help="Pixels along the arena's longer side.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/agent.gif"), show_default=True)
 def render(task, table_path, policy, scenario, steps, seed, env_options, size, out):
     """Save a GIF (or MP4) of a policy driving TASK: top-down view and camera frame.
@@ -413,6 +458,7 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
     A learned table runs with the environment options it was trained with (its protocol's
     [env] table, saved in the table); --env-option overrides them.
     """
+    _check_video(out)
     driver, options = _driver(task, policy, table_path, env_options)
     if task == "predator_prey":
         from marl_robobo.experiments.rendering import render_chase
@@ -432,9 +478,9 @@ def _driver(task: str, policy: str, table_path: Path | None, env_options) -> tup
         if policy == "braitenberg":
             raise click.UsageError("predator-prey has the policies 'learned' and 'random'")
         tables = _chase_tables(table_path) if policy == "learned" else {}
-        return tables, _trained_env(tables.values(), env_options)
+        return tables, _trained_env(task, tables.values(), env_options)
     chosen = _policy(policy, table_path)
-    return chosen, _trained_env([chosen.table] if policy == "learned" else [], env_options)
+    return chosen, _trained_env(task, [chosen.table] if policy == "learned" else [], env_options)
 
 
 def _chase_tables(path: Path | None) -> dict:
@@ -459,16 +505,25 @@ def _policy(name: str, table_path: Path | None):
     if name == "learned":
         if table_path is None:
             raise click.UsageError("--policy learned needs --table PATH (a q_table.json written by `train`)")
+        if table_path.is_dir() and (table_path / "q_table.json").is_file():  # a run folder
+            table_path = table_path / "q_table.json"
         return TablePolicy(QTable.load(table_path))
     return RandomPolicy() if name == "random" else BraitenbergPolicy()
 
 
-def _trained_env(tables, pairs) -> dict:
-    """The env options the tables were trained with, then the --env-option pairs on top."""
+def _trained_env(task: str, tables, pairs) -> dict:
+    """The env options the tables were trained with, then the --env-option pairs on top, checked
+    against the task's environment."""
+    from marl_robobo.envs.options import check_env_options
+
     options = {}
     for table in tables:
         options.update(table.metadata.get("env", {}))
-    return {**options, **_env_options(pairs)}
+    try:
+        given = check_env_options(task, _env_options(pairs), "--env-option", key="")
+    except ValueError as err:
+        raise click.BadParameter(message_of(err).removeprefix("--env-option: "), param_hint="--env-option") from None
+    return {**options, **given}
 
 
 def _env_options(pairs) -> dict:
@@ -480,7 +535,7 @@ def _env_options(pairs) -> dict:
         try:
             options[key] = float(value)
         except ValueError:
-            options[key] = value
+            options[key] = {"true": True, "false": False}.get(value.lower(), value)
     return options
 
 
@@ -490,11 +545,11 @@ def _load_protocol(protocol: str):
     try:
         return load_protocol(protocol)
     except (KeyError, FileNotFoundError, ValueError) as err:
-        raise click.BadParameter(str(err).strip("'\""), param_hint="PROTOCOL") from None
+        raise click.BadParameter(message_of(err), param_hint="PROTOCOL") from None
 
 
 def _load(scenario: str):
     try:
         return load_scenario(scenario)
     except (KeyError, FileNotFoundError, ValueError) as err:
-        raise click.BadParameter(str(err).strip("'\""), param_hint="SCENARIO") from None
+        raise click.BadParameter(message_of(err), param_hint="SCENARIO") from None

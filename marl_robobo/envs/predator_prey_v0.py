@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
@@ -224,13 +225,23 @@ class PredatorPreyEnv(ParallelEnv):
         }  # fmt: skip
 
     def step(self, actions: dict):
+        if not hasattr(self, "agents"):
+            raise ResetNeeded("call reset() before step()")
+        if not self.agents:
+            raise ResetNeeded("the episode has ended (every agent is done); call reset() before stepping again")
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict of agent name to action, got {type(actions).__name__} {actions!r:.60}")
+        for agent in actions:
+            if agent not in self.agents:
+                why = "is done (captured, or its episode ended)" if agent in self.possible_agents else "is not an agent"
+                raise ValueError(f"an action for {agent!r}, which {why}; the agents now are {self.agents}")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for agent(s) {missing}; every agent in env.agents needs one")
         n_actions, robots = len(self.task.actions), self.world.robots
         for agent in self.agents:
             action = actions[agent]
-            if not isinstance(action, (int, np.integer)) or not 0 <= action < n_actions:
+            if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not 0 <= action < n_actions:
                 raise ValueError(f"action of {agent} must be an integer in 0..{n_actions - 1}, got {action!r}")
             robots[self.robot_of[agent]].set_wheels(*wheel_commands(self.task.actions[int(action)], self.np_random))
         for robot, controller in self._controllers.items():
@@ -277,6 +288,8 @@ class PredatorPreyEnv(ParallelEnv):
         return len(self._captured)
 
     def render(self):
+        if not hasattr(self, "agents"):
+            raise ResetNeeded("call reset() before render()")
         if self.render_mode == "rgb_array":
             return compose(self.world, self.render_size)
         return None

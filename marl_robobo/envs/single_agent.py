@@ -8,6 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from marl_robobo.envs.common import (
     check_modes,
@@ -47,6 +48,10 @@ class RoboboTaskEnv(gym.Env):
     ):
         self.task = task
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if len(self.scenario.robots) != 1:
+            raise ValueError(f"{self.scenario.source}: {task.name} is a one-robot task, and the scenario has "
+                             f"{len(self.scenario.robots)} robots (predator_prey is the task for several)")  # fmt: skip
+        self._state, self._done = None, False
         check_modes(observation, render_mode, self.metadata["render_modes"])
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
@@ -98,14 +103,18 @@ class RoboboTaskEnv(gym.Env):
         x, y, _ = self.world.poses[0]
         self.coverage.visit(x, y)
         readings, blob, state = self._sense()
-        self._state = state
+        self._state, self._done = state, False
         info = self._info(readings, blob, state)
         if drawn:
             info["reality"] = drawn
         return self._observation(readings, blob, state), info
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        if self._state is None:
+            raise ResetNeeded("call reset() before step()")
+        if self._done:
+            raise ResetNeeded("the episode has ended (terminated or truncated); call reset() before stepping again")
+        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in 0..{self.action_space.n - 1}, got {action!r}")
         act = self.task.actions[int(action)]
         x0, y0, heading = self.world.poses[0]
@@ -135,9 +144,12 @@ class RoboboTaskEnv(gym.Env):
         self._touching, self._state = touching, state
         terminated = self.scenario.food.count > 0 and self.world.food_left == 0
         truncated = self._steps >= self.max_steps
+        self._done = terminated or truncated
         return self._observation(readings, blob, state), float(sum(terms.values())), terminated, truncated, info
 
     def render(self):
+        if self._state is None:
+            raise ResetNeeded("call reset() before render()")
         if self.render_mode == "rgb_array":
             return compose(self.world, self.render_size)
         return None

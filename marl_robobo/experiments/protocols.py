@@ -15,11 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from marl_robobo.envs.options import check_env_options
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.experiments.refinement import RefineSpec
+from marl_robobo.experiments.runs import check_plain_name
 from marl_robobo.learning.schedules import make_schedule
 from marl_robobo.sim.reality import RealityRanges, builtin_profiles, load_reality
-from marl_robobo.sim.scenario import ScenarioError, builtin_dir, parse_record, read_toml
+from marl_robobo.sim.scenario import ScenarioError, builtin_dir, builtin_scenarios, load_scenario, parse_record, read_text_file, read_toml
 
 ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
 
@@ -27,10 +29,10 @@ ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
 @dataclass(frozen=True)
 class EpsilonSpec:
     kind: Literal["linear", "exponential", "constant"] = "linear"
-    start: float = 1.0
-    end: float = 0.1
-    step: float = 0.1  # linear: drop per epoch
-    decay: float = 0.8  # exponential: factor per epoch
+    start: float = field(default=1.0, metadata={"min": 0.0, "max": 1.0, "strict": False})
+    end: float = field(default=0.1, metadata={"min": 0.0, "max": 1.0, "strict": False})
+    step: float = field(default=0.1, metadata={"min": 0.0, "strict": False})  # linear: drop per epoch
+    decay: float = field(default=0.8, metadata={"min": 0.0, "max": 1.0, "strict": False})  # exponential: factor per epoch
 
     def schedule(self):
         if self.kind == "linear":
@@ -134,10 +136,43 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
             raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {known}")
         text, source = candidate.read_text(), f"protocols/{name_or_path}.toml"
     else:
-        text, source = path.read_text(), str(path)
+        text, source = read_text_file(path, str(path)), str(path)
     protocol = dataclasses.replace(parse_record(Protocol, read_toml(text, source), source), source=source)
+    check_protocol(protocol)
+    return protocol
+
+
+def check_protocol(protocol: Protocol) -> None:
+    """Everything a run will need, checked before it starts: a plain name, scenarios that exist
+    (stages and evaluation), the learning rates' ranges, epsilon within [0, 1] in every epoch,
+    env options the task's environment takes with values it accepts, and the randomization.
+    A :class:`~marl_robobo.sim.scenario.ScenarioError` names the file and the key."""
+    source = protocol.source
+    try:
+        check_plain_name(protocol.name)
+    except ValueError:
+        raise ScenarioError(source, "name", "a plain name: letters, digits, '_', '.', '-', not starting with '.' or '-'",
+                            protocol.name) from None  # fmt: skip
     if not protocol.stages:
         raise ScenarioError(source, "stages", "at least one stage")
+    for where, name in [(f"stages[{i}].scenario", s.scenario) for i, s in enumerate(protocol.stages)] + \
+            [(f"evaluation.scenarios[{i}]", n) for i, n in enumerate(protocol.evaluation.scenarios)]:  # fmt: skip
+        try:
+            load_scenario(name)
+        except (KeyError, FileNotFoundError) as err:
+            raise ScenarioError(source, where, "a built-in scenario (" + ", ".join(builtin_scenarios()) + ") or a .toml file",
+                                name) from err  # fmt: skip
+    alpha, gamma = protocol.learning.alpha, protocol.learning.gamma
+    if not 0 < alpha <= 1:
+        raise ScenarioError(source, "learning.alpha", "a learning rate in (0, 1]", alpha)
+    if not 0 <= gamma <= 1:
+        raise ScenarioError(source, "learning.gamma", "a discount in [0, 1]", gamma)
+    for i, stage in enumerate(protocol.stages):
+        schedule = stage.epsilon.schedule()
+        for epoch in range(stage.epochs):
+            if not 0 <= schedule(epoch) <= 1:
+                raise ScenarioError(source, f"stages[{i}].epsilon", f"an exploration rate within [0, 1] in every epoch; "
+                                    f"epoch {epoch} of the stage gets {schedule(epoch):g}", dataclasses.asdict(stage.epsilon))  # fmt: skip
     if protocol.refine.active and protocol.task == "predator_prey":
         raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
     try:
@@ -146,12 +181,19 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
         raise ScenarioError(source, "randomization.profile", "a reality profile: " + ", ".join(builtin_profiles()),
                             protocol.randomization.profile) from err  # fmt: skip
     RealityRanges.parse(protocol.randomization.ranges, source, "randomization.ranges")
-    return protocol
+    check_env_options(protocol.task, protocol.env, source)
+    # the values, and the scenarios' fit to the task, as the environment checks them
+    for scenario in dict.fromkeys([*(s.scenario for s in protocol.stages), *protocol.evaluation.scenarios]):
+        try:
+            make_env(protocol, scenario, 1).close()
+        except (ValueError, KeyError) as err:
+            raise ScenarioError(source, "env", f"options the {protocol.task} environment accepts on {scenario} "
+                                f"({err.args[0] if err.args else err})") from None  # fmt: skip
 
 
 def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):
     """The environment a protocol trains in: its task's, with its env options and randomization."""
-    options = {**protocol.env, **protocol.randomization.env_options(), **kwargs}
+    options = {**check_env_options(protocol.task, protocol.env, protocol.source), **protocol.randomization.env_options(), **kwargs}
     if protocol.task == "predator_prey":
         from marl_robobo.envs.predator_prey_v0 import parallel_env
 

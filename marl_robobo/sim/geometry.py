@@ -128,6 +128,22 @@ def point_polygon_distance(px: float, py: float, corners: np.ndarray) -> float:
     return 0.0 if inside else dist
 
 
+def outside(points: np.ndarray, shape: np.ndarray | Circle) -> np.ndarray:
+    """Which of the (P, 2) points lie strictly outside a shape's footprint (a convex polygon
+    or a circle): :func:`clearance` > 0, for many points at once."""
+    px, py = points[:, 0], points[:, 1]
+    if isinstance(shape, Circle):
+        return np.hypot(px - shape.x, py - shape.y) - shape.radius > 0
+    a, b = shape, np.roll(shape, -1, axis=0)
+    edge = b - a  # (E, 2)
+    rx, ry = px[:, None] - a[:, 0], py[:, None] - a[:, 1]  # (P, E)
+    cross = edge[:, 0] * ry - edge[:, 1] * rx
+    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    t = np.clip((rx * edge[:, 0] + ry * edge[:, 1]) / (edge * edge).sum(axis=1), 0.0, 1.0)
+    dist = np.hypot(px[:, None] - (a[:, 0] + t * edge[:, 0]), py[:, None] - (a[:, 1] + t * edge[:, 1])).min(axis=1)
+    return ~inside & (dist > 0)
+
+
 def clearance(px: float, py: float, shape: np.ndarray | Circle) -> float:
     """Distance from a point to the boundary of a shape's footprint (zero inside)."""
     if isinstance(shape, Circle):

@@ -39,7 +39,7 @@ import cv2
 import numpy as np
 
 from marl_robobo.sim.geometry import IR_NAMES
-from marl_robobo.sim.scenario import Scenario, ScenarioError, builtin_dir, parse_record, read_toml
+from marl_robobo.sim.scenario import Scenario, ScenarioError, builtin_dir, parse_record, read_text_file, read_toml
 
 
 def _bounded(default, low: float, high: float | None = None, strict: bool = False):
@@ -159,7 +159,7 @@ def load_reality(name_or_path: str | Path | RealityProfile | None) -> RealityPro
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise FileNotFoundError(f"no reality profile file at {path}")
-        return parse_reality(path.read_text(), str(path))
+        return parse_reality(read_text_file(path, str(path)), str(path))
     candidate = builtin_dir() / "reality" / f"{name_or_path}.toml"
     if not candidate.is_file():
         raise KeyError(

@@ -317,13 +317,11 @@ def parse_record(cls, table, source: str, prefix: str = ""):
             continue
         value = _convert(hints[name], table[name], source, key)
         lower, upper = f.metadata.get("min"), f.metadata.get("max")
-        if lower is not None:
-            bad = value <= lower if f.metadata["strict"] else value < lower
-            if bad:
-                relation = ">" if f.metadata["strict"] else ">="
-                raise ScenarioError(source, key, f"a value {relation} {lower:g}" + (f" and <= {upper:g}" if upper is not None else ""), value)
-        if upper is not None and value > upper:
-            raise ScenarioError(source, key, f"a value <= {upper:g}", value)
+        too_low = lower is not None and (value <= lower if f.metadata["strict"] else value < lower)
+        if too_low or (upper is not None and value > upper):
+            bounds = [f"{'>' if f.metadata['strict'] else '>='} {lower:g}"] if lower is not None else []
+            bounds += [f"<= {upper:g}"] if upper is not None else []
+            raise ScenarioError(source, key, "a value " + " and ".join(bounds), value)
         if name.endswith("colour") and value not in COLOURS:
             raise ScenarioError(source, key, "a colour name: " + ", ".join(COLOURS), value)
         values[name] = value
@@ -334,6 +332,15 @@ def _check_geometry(sc: Scenario) -> None:
     from marl_robobo.sim import geometry  # local: geometry imports nothing from here
 
     src, arena = sc.source, sc.arena
+    for key in ("width", "length"):
+        size = getattr(arena, key)
+        if size > MAX_ARENA:
+            raise ScenarioError(src, f"arena.{key}", f"at most {MAX_ARENA:g} m (a lab arena; the coverage grid is 10 cm cells)", size)
+        if size < 2 * geometry.ROBOT_RADIUS:
+            raise ScenarioError(src, f"arena.{key}", f"at least {2 * geometry.ROBOT_RADIUS:.2f} m, room for a robot to turn", size)
+    for i, wall in enumerate(sc.maze):
+        if math.hypot(wall.x2 - wall.x1, wall.y2 - wall.y1) < 1e-6:
+            raise ScenarioError(src, f"maze[{i}]", "a wall with two different ends", (wall.x1, wall.y1))
     for group in ("boxes", "cylinders", "maze"):
         for i, spec in enumerate(getattr(sc, group)):
             shape = geometry.spec_outline(spec)
@@ -355,6 +362,15 @@ def _check_geometry(sc: Scenario) -> None:
             outline = geometry.robot_outline(robot.start.x, robot.start.y, robot.start.heading)
             if not geometry.inside_arena(outline, arena.width, arena.length) or geometry.hits_obstacle(outline, sc):
                 raise ScenarioError(src, f"robots[{i}].start", "a pose where the robot stands free inside the arena")
+            for j, other in enumerate(sc.robots[:i]):
+                if other.start is not None and geometry.polygons_overlap(
+                    outline, geometry.robot_outline(other.start.x, other.start.y, other.start.heading)
+                ):
+                    raise ScenarioError(src, f"robots[{i}].start", f"a pose clear of robots[{j}] ({other.name}), which stands there")
+    food = sc.food
+    if food.count and 2 * (food.radius + food.clearance) >= min(arena.width, arena.length):
+        raise ScenarioError(src, "food.radius", f"items (with their clearance) that fit in the {arena.width:g} x {arena.length:g} m arena",
+                            food.radius)  # fmt: skip
     if sc.physics.dt > sc.physics.control_step:
         raise ScenarioError(src, "physics.dt", "a time step no longer than physics.control_step", sc.physics.dt)
     if sc.ir.response == "simulation" and sc.ir.fan_rays < 1:
@@ -393,13 +409,26 @@ def builtin_dir():
         return Path(__file__).resolve().parents[2] / "scenarios"
 
 
+MAX_ARENA = 50.0  # m along either side
+
+
+def read_text_file(path: Path, source: str) -> str:
+    """The UTF-8 text of a scenario, protocol or profile file; otherwise a ScenarioError naming it."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ScenarioError(source, "<file>", "UTF-8 text", f"byte {err.object[err.start]:#x} at offset {err.start}") from None
+    except IsADirectoryError:
+        raise ScenarioError(source, "<file>", "a file, not a folder") from None
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name, or any scenario file by path."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise FileNotFoundError(f"no scenario file at {path}")
-        return parse_scenario(path.read_text(), str(path))
+        return parse_scenario(read_text_file(path, str(path)), str(path))
     candidate = builtin_dir() / f"{name_or_path}.toml"
     if not candidate.is_file():
         raise KeyError(

@@ -17,13 +17,12 @@ class Coverage:
         self.cell = cell
         nx = int(np.ceil(scenario.arena.width / cell))
         ny = int(np.ceil(scenario.arena.length / cell))
-        obstacles = geometry.obstacle_outlines(scenario)
-        self.free = np.array(
-            [
-                [all(geometry.clearance((i + 0.5) * cell, (j + 0.5) * cell, s) > 0 for s in obstacles) for j in range(ny)]
-                for i in range(nx)
-            ]
-        )
+        centres = np.stack(np.meshgrid((np.arange(nx) + 0.5) * cell, (np.arange(ny) + 0.5) * cell, indexing="ij"), axis=-1)
+        points = centres.reshape(-1, 2)
+        free = np.ones(len(points), dtype=bool)
+        for shape in geometry.obstacle_outlines(scenario):
+            free &= geometry.outside(points, shape)
+        self.free = free.reshape(nx, ny)
         self.visited = np.zeros_like(self.free)
 
     def reset(self) -> None:

@@ -72,6 +72,12 @@ def test_records_are_frozen():
         (GOOD + "[physics]\ndt = 0.5\ncontrol_step = 0.2\n", "physics.dt", "no longer than"),
         (GOOD + "[arena\n", "<file>", "valid TOML"),
         ('name = "x"\n[arena]\nwidth = 1.0\nlength = 1.0\n', "robots", "missing"),
+        (GOOD.replace("width = 2.0", "width = 10000.0"), "arena.width", "at most 50 m"),
+        (GOOD.replace("length = 2.0", "length = 0.1"), "arena.length", "room for a robot"),
+        (GOOD + "[food]\ncount = 1\nradius = 3.0\n", "food.radius", "fit in the 2 x 2 m arena"),
+        (GOOD + "[[maze]]\nx1 = 1.0\ny1 = 1.0\nx2 = 1.0\ny2 = 1.0\n", "maze[0]", "two different ends"),
+        (GOOD.replace('name = "r"', 'name = "r"\nstart = { x = 1.0, y = 1.0 }') + '[[robots]]\nname = "s"\nstart = { x = 1.05, y = 1.0 }\n',
+         "robots[1].start", "clear of robots[0] (r)"),
     ],
 )
 def test_bad_input_names_the_file_the_key_and_the_expectation(text, key, expected):
@@ -98,3 +104,17 @@ def test_the_simulator_imports_no_rl_api():
         names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
         names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
         assert not any(n.split(".")[0] in ("gymnasium", "pettingzoo") for n in names), path.name
+
+
+def test_a_file_that_is_not_utf8_is_named(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(GOOD.replace('"ok"', '"caf\xe9"').encode("latin-1"))
+    with pytest.raises(ScenarioError, match=rf"{path}: <file>: expected UTF-8 text, got 'byte 0xe9 at offset \d+'"):
+        load_scenario(path)
+
+
+def test_a_huge_arena_builds_its_coverage_grid_at_once():
+    from marl_robobo.tasks.coverage import Coverage
+
+    sc = parse_scenario(GOOD.replace("width = 2.0", "width = 50.0").replace("length = 2.0", "length = 50.0"))
+    assert Coverage(sc).free.shape == (500, 500) and Coverage(sc).free.all()
