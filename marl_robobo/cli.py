@@ -409,6 +409,8 @@ def sweep(protocol, sets, seed_text, random, epochs, steps, scenarios, episodes,
     out = out or Path("sweeps") / spec.name
     _check_writable(out)
     try:
+        for scenario in scenarios:  # before any run starts
+            load_scenario(scenario)
         table = run(spec, axes, seeds, out, random, epochs, steps, list(scenarios) or None, episodes, workers, backend, address)
     except (KeyError, ValueError, ImportError) as err:
         raise click.UsageError(message_of(err)) from None
@@ -474,6 +476,8 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
 def _driver(task: str, policy: str, table_path: Path | None, env_options) -> tuple:
     """What drives the robots, and the env options to run it with (a learned table's own, then
     --env-option): predator-prey tables by agent (none for a baseline), or a single-robot policy."""
+    if table_path is not None and policy != "learned":
+        raise click.UsageError(f"--table is for --policy learned; --policy {policy} drives without a table")
     if task == "predator_prey":
         if policy == "braitenberg":
             raise click.UsageError("predator-prey has the policies 'learned' and 'random'")

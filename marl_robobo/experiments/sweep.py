@@ -26,7 +26,7 @@ import pandas as pd
 
 from marl_robobo.experiments.engine import Failure, run_jobs
 from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
-from marl_robobo.experiments.protocols import ENVS, Protocol
+from marl_robobo.experiments.protocols import ENVS, Protocol, check_protocol
 from marl_robobo.experiments.runs import jsonable, load_tables, run_dir_name
 from marl_robobo.experiments.training import train
 from marl_robobo.sim.scenario import parse_record
@@ -165,7 +165,7 @@ def sweep(
     axes = {resolve_key(protocol, key): values for key, values in axes.items()}
     grid = settings_grid(axes, random)
     for setting in grid:  # a bad value fails here, before any run
-        apply_settings(protocol, setting)
+        check_protocol(apply_settings(protocol, setting))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(protocol, setting, seed, str(out), epochs, steps, evaluate, episodes) for setting in grid for seed in seeds]

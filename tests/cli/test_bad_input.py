@@ -105,6 +105,10 @@ CASES = [
     ("a mistyped protocol env option", ["train", "p_env_type.toml"], "env.ir_threshold: expected a number, got 'near'"),
     ("a protocol env value refused", ["train", "p_env_value.toml"], "p_env_value.toml: env: expected options the obstacle_avoidance environment accepts"),
     ("refinement of a chase", ["train", "p_refine_pp.toml"], "refine: expected no [refine] table"),
+    ("a table with a baseline", [*RANDOM, "--table", "nan.json"], "--table is for --policy learned"),
+    ("a sweep value the protocol refuses", ["sweep", "foraging", "--set", "alpha=0,0.1", "--seeds", "0", "--out", "sw"], "learning.alpha: expected a learning rate in (0, 1]"),
+    ("a sweep env value of the wrong type", ["sweep", "foraging", "--set", "ir_threshold=near", "--seeds", "0", "--out", "sw"], "env.ir_threshold: expected a number, got 'near'"),
+    ("a sweep evaluation map typo", ["sweep", "foraging", "--set", "alpha=0.1", "--seeds", "0", "--evaluate", "forage", "--out", "sw"], "no built-in scenario named 'forage'"),
     ("a transfer of no run", ["transfer", "dir_protocol", "--episodes", "1"], "dir_protocol"),
     ("an unknown reality profile", ["fake-robobo", "--profile", "mars"], "mars"),
 ]
