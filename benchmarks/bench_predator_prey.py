@@ -54,7 +54,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     args = parser.parse_args()
 
-    ours = predator_prey_v0.parallel_env(scenario="predator_prey_learning", max_steps=10**9)
+    ours = predator_prey_v0.parallel_env(scenario="predator_prey_learning", max_cycles=10**9)
     try:
         from mpe2 import simple_tag_v3
 

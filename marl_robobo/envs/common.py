@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 
-from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.geometry import IR_NAMES, WHEEL_SEPARATION
 from marl_robobo.sim.reality import RealityProfile, RealityRanges, load_reality
 from marl_robobo.sim.scenario import Scenario
 from marl_robobo.sim.sensors import hardware_curve, max_reading, simulated_equivalent
@@ -95,3 +95,62 @@ def features(readings: np.ndarray, blob: Blob | None, with_blob: bool, low: np.n
     if with_blob:
         values += [1.0, blob.x, blob.cy / blob.frame_height, blob.area_fraction] if blob else [0.0, 0.0, 0.0, 0.0]
     return np.clip(np.array(values, dtype=np.float32), low, high)
+
+
+# ----------------------------------------------------------------------------- global state
+
+STATE_PER_ROBOT = ("x", "y", "cos_heading", "sin_heading", "vx", "vy", "turn_rate")
+
+
+def state_labels(scenario: Scenario, flags: tuple[str, ...] = ()) -> list[str]:
+    """The name of each entry of :func:`world_state` (``robot_0.x`` ...)."""
+    labels = [f"{r.name}.{q}" for r in scenario.robots for q in STATE_PER_ROBOT]
+    labels += [f"food_{k}.present" for k in range(scenario.food.count)]
+    return labels + list(flags) + ["time"]
+
+
+def world_state(world, flags: list[float], steps: int, max_steps: int) -> np.ndarray:
+    """The world as one float32 vector in [-1, 1], the same length for a scenario: per robot its
+    position (a share of the arena's width and length), heading (cos, sin), velocity and turn
+    rate (shares of twice the wheels' top speed, and of the turn rate that gives, clipped);
+    then each food item's presence, the caller's ``flags`` (0 or 1) and the share of the
+    episode gone."""
+    sc = world.scenario
+    top, poses, vel = 2.0 * sc.drive.max_speed, world.poses, world.velocities
+    turn = 2.0 * top / WHEEL_SEPARATION
+    robots = np.column_stack([
+        poses[:, 0] / sc.arena.width, poses[:, 1] / sc.arena.length, np.cos(poses[:, 2]), np.sin(poses[:, 2]),
+        vel[:, 0] / top, vel[:, 1] / top, vel[:, 2] / turn,
+    ])  # fmt: skip
+    parts = [robots.ravel(), world.food_active.astype(float), np.asarray(flags, dtype=float), [min(steps / max_steps, 1.0)]]
+    return np.clip(np.concatenate(parts), -1.0, 1.0).astype(np.float32)
+
+
+# ----------------------------------------------------------------------------- human rendering
+
+
+def show_frame(frame: np.ndarray, viewer, title: str):
+    """Show an RGB frame in a Matplotlib window, reusing ``viewer`` (what this returned last time,
+    or None); on a non-interactive backend (a headless machine) the figure is drawn unseen."""
+    import matplotlib.pyplot as plt
+
+    if viewer is None:
+        figure, axes = plt.subplots(num=title)
+        axes.set_axis_off()
+        viewer = (figure, axes.imshow(frame))
+        if plt.get_backend().lower() not in ("agg", "pdf", "ps", "svg", "cairo", "template"):
+            plt.show(block=False)
+    else:
+        viewer[1].set_data(frame)
+    viewer[0].canvas.draw_idle()
+    viewer[0].canvas.flush_events()
+    return viewer
+
+
+def close_viewer(viewer) -> None:
+    """Close what :func:`show_frame` opened; returns None, for ``self._viewer = close_viewer(...)``."""
+    if viewer is not None:
+        import matplotlib.pyplot as plt
+
+        plt.close(viewer[0])
+    return None

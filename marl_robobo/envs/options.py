@@ -14,7 +14,7 @@ from marl_robobo.tasks.predator_prey import PreyRewards
 
 ENV_CLASSES = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv, "predator_prey": PredatorPreyEnv}
 # set by whoever makes the environment (a protocol's stages, the CLI's --scenario and --steps)
-NOT_OPTIONS = frozenset({"self", "task", "scenario", "max_steps", "render_mode", "kwargs"})
+NOT_OPTIONS = frozenset({"self", "task", "scenario", "max_steps", "max_cycles", "render_mode", "kwargs"})
 
 
 def env_option_types(task: str) -> dict[str, object]:

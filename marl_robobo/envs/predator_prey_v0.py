@@ -22,12 +22,16 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 
 from marl_robobo.envs.common import (
     check_modes,
+    close_viewer,
     controller_record,
     draw_reality,
     feature_space_high,
     features,
     ir_states,
     reality_options,
+    show_frame,
+    state_labels,
+    world_state,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.render import compose
@@ -86,27 +90,39 @@ class PredatorPreyEnv(ParallelEnv):
     ## Episode End
     A prey is captured when a predator touches it (read from the physics): it terminates and
     stops. When every prey is captured, the predators terminate too. All truncate after
-    ``max_steps`` (500, an epoch of the paper).
+    ``max_cycles`` steps (500, an epoch of the paper).
+
+    ## State
+    ``state()`` is the whole world for a centralised critic: ``Box(-1, 1, (7 n + f + p + 1,),
+    float32)`` for n robots, f food items and p prey: per robot (in the scenario's order) x and
+    y as shares of the arena's width and length, cos and sin of the heading, vx, vy and turn
+    rate as shares of twice the top speed (clipped); each food item's presence; whether each
+    prey is captured; the share of the episode gone. ``state_labels`` names the entries.
 
     ## Info
-    Per agent: ``state``, ``state_name``, ``reward_terms``, ``sees_target``,
-    ``sees_target_close`` and ``captures`` (prey caught by this predator in the step).
+    Per agent, the same keys at reset and at every step, each a number (so that tensor-based
+    libraries read them): ``state``, ``sees_target``, ``sees_target_close``, ``captures``
+    (prey caught by this predator in the step) and ``reward_<term>`` for each of the agent's
+    reward terms (0 at reset). The readable extras (the state's name, the target blob, the
+    reward terms, the randomization's draws) are in ``describe(agent)``.
 
     ## Arguments
-    ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_steps``,
+    ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_cycles``,
     ``capture_reward``, ``collision_reward``, ``obstacle_reward``, ``prey_rewards``,
     ``ir_threshold``, ``close_area``, ``render_mode``, ``reality`` (a reality profile, every robot
-    under it) and ``reality_ranges`` (domain randomization, one draw per episode, in every agent's
-    reset info as ``reality``), as in the single-robot environments.
+    under it) and ``reality_ranges`` (domain randomization, one draw per episode, in
+    ``describe(agent)["reality"]``), as in the single-robot environments. ``render_mode``
+    ``"rgb_array"`` returns the top-down view with the camera frames; ``"human"`` shows it in a
+    Matplotlib window.
     """
 
-    metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array"], "render_fps": 5, "is_parallelizable": True}
+    metadata = {"name": "predator_prey_v0", "render_modes": ["rgb_array", "human"], "render_fps": 5, "is_parallelizable": True}
 
     def __init__(
         self,
         scenario: str | Scenario = "predator_prey",
         observation: str = "discrete",
-        max_steps: int = 500,
+        max_cycles: int = 500,
         capture_reward: float = 0.0,
         collision_reward: float = 0.0,
         obstacle_reward: float = 0.0,
@@ -129,7 +145,9 @@ class PredatorPreyEnv(ParallelEnv):
             prey_rewards=prey_rewards, capture_reward=capture_reward,
             collision_reward=collision_reward, obstacle_reward=obstacle_reward,
         )  # fmt: skip
-        self.observation_mode, self.max_steps = observation, max_steps
+        if max_cycles < 1:
+            raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
+        self.observation_mode, self.max_cycles = observation, max_cycles
         self.render_mode, self.render_size = render_mode, render_size
         self.world = World(self.scenario, reality=self.reality)
         # Robot index of every agent and scripted prey, named by role and order.
@@ -154,7 +172,18 @@ class PredatorPreyEnv(ParallelEnv):
             for a in self.possible_agents
         }
         self._action_spaces = {a: spaces.Discrete(n) for a in self.possible_agents}
+        self.state_labels = state_labels(self.scenario, tuple(f"{self.scenario.robots[i].name}.captured" for i in self.prey))
+        self.state_space = spaces.Box(-1.0, 1.0, (len(self.state_labels),), dtype=np.float32)
+        self._reward_keys = {a: self._reward_terms_of(a) for a in self.possible_agents}
+        self._viewer = None
         self.np_random, _ = seeding.np_random(None)
+
+    def _reward_terms_of(self, agent: str) -> tuple[str, ...]:
+        """The names of an agent's reward terms (every step gives all of them)."""
+        robot = self.robot_of[agent]
+        if self._role(robot) == "predator":
+            return tuple(self.task.predator_terms(0, 0, False))
+        return tuple(self.task.prey_terms(0, False))
 
     def observation_space(self, agent: str):
         return self._observation_spaces[agent]
@@ -210,19 +239,36 @@ class PredatorPreyEnv(ParallelEnv):
         self._controllers = {i: scripted(self.scenario.robots[i].controller, self.scenario.robots[i].difficulty)
                              for i in self.scripted_prey}  # fmt: skip
         self._sensed = self._sense_all()
+        self.drawn_reality = drawn
+        self._terms = {a: dict.fromkeys(self._reward_keys[a], 0.0) for a in self.agents}
         observations = {a: self._observation(a, *self._sensed[self.robot_of[a]]) for a in self.agents}
-        infos = {a: self._agent_info(self.robot_of[a], {}, 0) for a in self.agents}
-        if drawn:
-            for info in infos.values():
-                info["reality"] = drawn
+        infos = {a: self._agent_info(a, 0) for a in self.agents}
         return observations, infos
 
-    def _agent_info(self, robot: int, terms: dict, captures: int) -> dict:
-        state = self._sensed[robot][2]
-        return {
-            "state": state, "state_name": self._names_of[robot][state], "reward_terms": terms,
-            "sees_target": state in SEEN, "sees_target_close": state in SEEN_CLOSE, "captures": captures,
-        }  # fmt: skip
+    def _agent_info(self, agent: str, captures: int) -> dict:
+        state = self._sensed[self.robot_of[agent]][2]
+        info = {"state": int(state), "sees_target": state in SEEN, "sees_target_close": state in SEEN_CLOSE, "captures": captures}
+        info.update({f"reward_{name}": float(value) for name, value in self._terms[agent].items()})
+        return info
+
+    def describe(self, agent: str) -> dict:
+        """The readable side of an agent's last step: its state's name, the target blob it sees
+        (a :class:`~marl_robobo.sim.vision.Blob` or None), its reward terms by name, and the
+        episode's randomization draws (``{}`` without ranges)."""
+        if not hasattr(self, "agents"):
+            raise ResetNeeded("call reset() before describe()")
+        if agent not in self.robot_of:
+            raise KeyError(f"no agent {agent!r}; agents are {self.possible_agents}")
+        robot = self.robot_of[agent]
+        _, blob, state = self._sensed[robot]
+        return {"state_name": self._names_of[robot][state], "blob": blob, "reward_terms": dict(self._terms.get(agent, {})),
+                "reality": dict(self.drawn_reality)}  # fmt: skip
+
+    def state(self) -> np.ndarray:
+        """The world as one vector (see the class docstring's State section and ``state_labels``)."""
+        if not hasattr(self, "agents"):
+            raise ResetNeeded("call reset() before state()")
+        return world_state(self.world, [float(i in self._captured) for i in self.prey], self._steps, self.max_cycles)
 
     def step(self, actions: dict):
         if not hasattr(self, "agents"):
@@ -277,8 +323,9 @@ class PredatorPreyEnv(ParallelEnv):
                 terminations[agent] = robot in self._captured
             observations[agent] = self._observation(agent, *self._sensed[robot])
             rewards[agent] = float(sum(terms.values()))
-            truncations[agent] = self._steps >= self.max_steps
-            infos[agent] = self._agent_info(robot, terms, captures.get(robot, 0))
+            truncations[agent] = self._steps >= self.max_cycles
+            self._terms[agent] = terms
+            infos[agent] = self._agent_info(agent, captures.get(robot, 0))
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         return observations, rewards, terminations, truncations, infos
 
@@ -292,10 +339,12 @@ class PredatorPreyEnv(ParallelEnv):
             raise ResetNeeded("call reset() before render()")
         if self.render_mode == "rgb_array":
             return compose(self.world, self.render_size)
+        if self.render_mode == "human":
+            self._viewer = show_frame(compose(self.world, self.render_size), self._viewer, self.metadata["name"])
         return None
 
     def close(self):
-        pass
+        self._viewer = close_viewer(self._viewer)
 
 
 def parallel_env(**kwargs) -> PredatorPreyEnv:

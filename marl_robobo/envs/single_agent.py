@@ -14,10 +14,12 @@ from marl_robobo.envs.common import (
     check_modes,
     controller_record,
     draw_reality,
+    close_viewer,
     feature_space_high,
     features,
     ir_states,
     reality_options,
+    show_frame,
 )  # fmt: skip
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.reality import load_reality
@@ -33,14 +35,14 @@ from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
 class RoboboTaskEnv(gym.Env):
     """One Robobo of a scenario, run on a task's state, action and reward tables."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 5}
 
     def __init__(
         self,
         task,
         scenario: str | Scenario,
         observation: str = "discrete",
-        max_steps: int = 1000,
+        max_steps: int | None = 1000,
         render_mode: str | None = None,
         render_size: int = 360,
         reality=None,
@@ -51,10 +53,10 @@ class RoboboTaskEnv(gym.Env):
         if len(self.scenario.robots) != 1:
             raise ValueError(f"{self.scenario.source}: {task.name} is a one-robot task, and the scenario has "
                              f"{len(self.scenario.robots)} robots (predator_prey is the task for several)")  # fmt: skip
-        self._state, self._done = None, False
+        self._state, self._done, self._viewer, self.drawn_reality = None, False, None, {}
         check_modes(observation, render_mode, self.metadata["render_modes"])
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        if max_steps is not None and max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1 (or None: no limit of its own), got {max_steps}")
         self.observation_mode, self.max_steps = observation, max_steps
         self.render_mode, self.render_size = render_mode, render_size
         self.reality, self.reality_ranges = reality_options(reality, reality_ranges)
@@ -85,10 +87,23 @@ class RoboboTaskEnv(gym.Env):
         space = self.observation_space
         return features(readings, blob, self.detector is not None, space.low, space.high)
 
-    def _info(self, readings, blob, state: int, **extra) -> dict:
-        info = {"state": state, "state_name": self.task.states[state], "ir": readings.copy(), "blob": blob}
-        info.update(extra)
+    def _info(self, readings, blob, state: int, terms: dict[str, float], **events) -> dict:
+        info = {"state": int(state), "ir": readings.astype(np.float64), "sees_target": blob is not None,
+                "blob_x": blob.x if blob else 0.0, "blob_y": blob.cy / blob.frame_height if blob else 0.0,
+                "blob_area": blob.area_fraction if blob else 0.0}  # fmt: skip
+        info.update({f"reward_{name}": float(value) for name, value in terms.items()})
+        info.update(events)
+        self._terms, self._blob = terms, blob
         return info
+
+    def describe(self) -> dict:
+        """The readable side of the last step: the state's name, the target blob (a
+        :class:`~marl_robobo.sim.vision.Blob` or None), the reward terms by name and the
+        episode's randomization draws (``{}`` without ranges)."""
+        if self._state is None:
+            raise ResetNeeded("call reset() before describe()")
+        return {"state_name": self.task.states[self._state], "blob": self._blob, "reward_terms": dict(self._terms),
+                "reality": dict(self.drawn_reality)}  # fmt: skip
 
     # ------------------------------------------------------------------ API
 
@@ -103,10 +118,10 @@ class RoboboTaskEnv(gym.Env):
         x, y, _ = self.world.poses[0]
         self.coverage.visit(x, y)
         readings, blob, state = self._sense()
-        self._state, self._done = state, False
-        info = self._info(readings, blob, state)
-        if drawn:
-            info["reality"] = drawn
+        self._state, self._done, self.drawn_reality = state, False, drawn
+        zero = dict.fromkeys(self.task.reward_terms(state, StepFacts(0.0, self._max_forward, False, 0, 0)), 0.0)
+        info = self._info(readings, blob, state, zero, crash=False, contact=False, ir_near_max=self.task.ir.near_maximum(readings),
+                          bad_decision=False, new_cells=0, food_eaten=0, food_left=self.world.food_left)  # fmt: skip
         return self._observation(readings, blob, state), info
 
     def step(self, action):
@@ -132,7 +147,7 @@ class RoboboTaskEnv(gym.Env):
             readings,
             blob,
             state,
-            reward_terms=terms,
+            terms,
             crash=touching and not self._touching,
             contact=touching,
             ir_near_max=self.task.ir.near_maximum(readings),
@@ -143,7 +158,7 @@ class RoboboTaskEnv(gym.Env):
         )
         self._touching, self._state = touching, state
         terminated = self.scenario.food.count > 0 and self.world.food_left == 0
-        truncated = self._steps >= self.max_steps
+        truncated = self.max_steps is not None and self._steps >= self.max_steps
         self._done = terminated or truncated
         return self._observation(readings, blob, state), float(sum(terms.values())), terminated, truncated, info
 
@@ -152,7 +167,12 @@ class RoboboTaskEnv(gym.Env):
             raise ResetNeeded("call reset() before render()")
         if self.render_mode == "rgb_array":
             return compose(self.world, self.render_size)
+        if self.render_mode == "human":
+            self._viewer = show_frame(compose(self.world, self.render_size), self._viewer, type(self).__name__)
         return None
+
+    def close(self):
+        self._viewer = close_viewer(getattr(self, "_viewer", None))
 
     def controller_record(self) -> dict:
         """Each action's wheel commands and the perception settings, for the table's file."""
@@ -216,11 +236,20 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     Never terminates; truncates after ``max_steps`` steps (1000, an epoch of the paper).
 
     ## Info
-    ``state``, ``state_name``, ``ir`` (readings), ``reward_terms``, and the metric events of
-    the step: ``crash`` (a contact with a wall or obstacle began), ``contact``,
-    ``ir_near_max`` (a reading near the maximum: the paper's crash), ``bad_decision``
-    (turning towards the side of an obstacle), ``new_cells`` (free 10 cm cells visited for
-    the first time this episode).
+    The same keys at reset and at every step, each a number or an array of numbers (so that
+    vector envs and tensor-based libraries read them): ``state``, ``ir`` (the eight readings),
+    ``reward_<term>`` for each reward term (0 at reset), the camera's target (``sees_target``,
+    ``blob_x``, ``blob_y``, ``blob_area``: the centroid and area as shares of the frame, 0 when
+    none is seen), and the metric events of the
+    step: ``crash`` (a contact with a wall or obstacle began), ``contact``, ``ir_near_max`` (a
+    reading near the maximum: the paper's crash), ``bad_decision`` (turning towards the side of
+    an obstacle), ``new_cells`` (free 10 cm cells visited for the first time this episode),
+    ``food_eaten`` and ``food_left``. The readable extras (the state's name, the blob, the
+    reward terms by name, the randomization's draws) are in ``describe()``.
+
+    ## Time limit
+    ``max_steps`` truncates (1000 by default); ``gym.make("marl_robobo/ObstacleAvoidance-v0")``
+    leaves it to Gymnasium's ``TimeLimit`` instead (``max_episode_steps``, 1000 by default).
 
     ## Arguments
     ``scenario`` (name or path, default ``"oa_walls"``), ``observation`` (``"discrete"`` or
@@ -231,7 +260,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ``reality`` (a reality profile: a name in ``scenarios/reality/``, a path or a
     :class:`~marl_robobo.sim.reality.RealityProfile`; nominal by default) and ``reality_ranges``
     (domain randomization, ``{section: {field: [low, high]}}``: one draw per episode from the
-    env's generator, reported in the reset's ``info["reality"]``). ``ir_threshold`` is in
+    env's generator, in ``describe()["reality"]`` and ``drawn_reality``). ``render_mode``
+    ``"rgb_array"`` returns the top-down view with the camera frame; ``"human"`` shows it in a
+    Matplotlib window. ``ir_threshold`` is in
     simulated-response units, a distance, and keeps it under a profile's hardware IR curve.
     """
 
@@ -305,7 +336,7 @@ class ForagingEnv(RoboboTaskEnv):
     Terminates when all food is eaten; truncates after ``max_steps`` steps (1000).
 
     ## Info
-    As in :class:`ObstacleAvoidanceEnv`, plus ``blob``, ``food_eaten`` and ``food_left``.
+    As in :class:`ObstacleAvoidanceEnv` (``reward_food`` with ``food_reward``).
 
     ## Arguments
     ``scenario`` (default ``"foraging"``), ``observation``, ``max_steps``, ``ir_threshold``,

@@ -54,7 +54,7 @@ def run_chase_epoch(
         observations = next_obs
         actions = {a: next_actions[a] for a in env.agents}
     captured = env.captured
-    drawn = {f"reality.{key}": value for key, value in next(iter(infos.values()), {}).get("reality", {}).items()}
+    drawn = {f"reality.{key}": value for key, value in env.drawn_reality.items()}
     return [
         {"agent": a, "role": role[a], "learning": learns[a], **stats[a], "prey_captured": captured, **drawn}
         for a in env.possible_agents

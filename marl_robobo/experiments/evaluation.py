@@ -67,7 +67,7 @@ def evaluate_chase(
     """Greedy evaluation of predator-prey tables (``policy="learned"``), or of uniformly
     random predators (``policy="random"``) against the same prey (a learning prey acts on its
     table if one is given, else at random); one row per episode and agent."""
-    env = parallel_env(scenario=scenario, max_steps=steps, **(env_options or {}))
+    env = parallel_env(scenario=scenario, max_cycles=steps, **(env_options or {}))
     learners = {}
     labels = [a.name for a in env.task.actions]
     for agent in env.possible_agents:

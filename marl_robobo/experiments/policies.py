@@ -60,11 +60,12 @@ class BraitenbergPolicy:
         self._escape, self._escape_action = 0, "back_left"
 
     def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
-        readings, blob, t = info["ir"], info.get("blob"), self.ir.threshold * self.reach
+        readings, t = info["ir"], self.ir.threshold * self.reach
         left, right = self.ir.strongest(readings, "left"), self.ir.strongest(readings, "right")
         blocked = self.ir.strongest(readings, "front") > t or (left > t and right > t)
-        if blob is not None:
-            name = "up_left" if blob.x < 1 / 3 else "up_right" if blob.x > 2 / 3 else "forwards"
+        if info["sees_target"]:
+            x = info["blob_x"]
+            name = "up_left" if x < 1 / 3 else "up_right" if x > 2 / 3 else "forwards"
         elif blocked:
             if not self._escape:  # back_left swings the front right, away from the left
                 self._escape, self._escape_action = self.escape_steps, "back_left" if left > right else "back_right"

@@ -197,6 +197,6 @@ def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):
     if protocol.task == "predator_prey":
         from marl_robobo.envs.predator_prey_v0 import parallel_env
 
-        return parallel_env(scenario=scenario, max_steps=max_steps, **options)
+        return parallel_env(scenario=scenario, max_cycles=max_steps, **options)
     return ENVS[protocol.task](scenario=scenario, max_steps=max_steps, **options)
 

@@ -38,7 +38,7 @@ def render_chase(
     from marl_robobo.envs.predator_prey_v0 import parallel_env
     from marl_robobo.learning import greedy_action
 
-    env = parallel_env(scenario=scenario, max_steps=steps, render_mode="rgb_array", render_size=size, **(env_options or {}))
+    env = parallel_env(scenario=scenario, max_cycles=steps, render_mode="rgb_array", render_size=size, **(env_options or {}))
     rng = np.random.default_rng(seed)
     observations, _ = env.reset(seed=seed)
     frames = [env.render()]

@@ -11,7 +11,7 @@ def run_epoch(env: RoboboTaskEnv, agent: QLearningAgent, epsilon: float, seed: i
     """One epoch (an episode of up to the env's max_steps): act, learn, and count."""
     metrics = EpochMetrics()
     state, info = env.reset(seed=seed)
-    metrics.start(info)
+    metrics.start(env.drawn_reality)
     action = agent.act(state, epsilon)
     while True:
         next_state, reward, terminated, truncated, info = env.step(action)

@@ -80,7 +80,7 @@ def _paths(protocol: Protocol) -> list[str]:
     env_class = ENVS.get(protocol.task)
     if env_class is None:
         from marl_robobo.envs.predator_prey_v0 import PredatorPreyEnv as env_class
-    skip = {"self", "scenario", "max_steps", "render_mode", "render_size", "observation", "kwargs", "reality", "reality_ranges"}
+    skip = {"self", "scenario", "max_steps", "max_cycles", "render_mode", "render_size", "observation", "kwargs", "reality", "reality_ranges"}
     paths += [f"env.{name}" for name in inspect.signature(env_class.__init__).parameters if name not in skip]
     return paths
 

@@ -347,6 +347,11 @@ class World:
             self.scene.place_robots(self._poses)
         return self._poses
 
+    @property
+    def velocities(self) -> np.ndarray:
+        """(N, 3) vx, vy (m/s) and angular velocity (rad/s) of every robot's body."""
+        return np.array([(*robot.body.velocity, robot.body.angular_velocity) for robot in self.robots], dtype=float)
+
     def ir(self) -> IRReading:
         """Readings and distances of every robot's eight IR sensors."""
         if self._ir is None:

@@ -21,9 +21,9 @@ class EpochMetrics:
     steps_to_all_food: float = math.nan  # steps until the last item was eaten, if it was
     reality: dict = field(default_factory=dict)  # values drawn by domain randomization, by section.field
 
-    def start(self, info: dict) -> None:
-        """Take what the reset's info says of the episode (the randomization's draws)."""
-        self.reality = dict(info.get("reality", {}))
+    def start(self, drawn: dict) -> None:
+        """Take the episode's randomization draws (the env's ``drawn_reality``)."""
+        self.reality = dict(drawn)
 
     def add(self, reward: float, info: dict, coverage: float) -> None:
         self.steps += 1

@@ -27,7 +27,7 @@ def ended_single():
 
 
 def fresh_chase():
-    return predator_prey_v0.parallel_env(max_steps=3)
+    return predator_prey_v0.parallel_env(max_cycles=3)
 
 
 def reset_chase():
@@ -70,7 +70,7 @@ start = { x = 1.6, y = 1.6, heading_deg = 0 }
 def captured_chase():
     """A learning prey caught while another prey is still free: predator and prey drive into
     each other."""
-    env = predator_prey_v0.parallel_env(scenario=parse_scenario(FACING, "facing.toml"), max_steps=50)
+    env = predator_prey_v0.parallel_env(scenario=parse_scenario(FACING, "facing.toml"), max_cycles=50)
     env.reset(seed=0)
     for _ in range(20):
         if "prey_0" not in env.agents:

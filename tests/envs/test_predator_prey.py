@@ -43,7 +43,7 @@ def test_agents_spaces_and_scripted_prey():
 
 
 def test_the_readme_loop_runs_to_the_end():
-    env = predator_prey_v0.parallel_env(max_steps=50)
+    env = predator_prey_v0.parallel_env(max_cycles=50)
     observations, infos = env.reset(seed=0)
     steps = 0
     while env.agents:
@@ -66,14 +66,14 @@ def facing(dx, dy=0.0, prey_controller="stationary", prey_heading=0.0):
 )  # fmt: skip
 def test_predator_states_on_hand_placed_scenes(dx, dy, expected):
     env = predator_prey_v0.parallel_env(scenario=facing(dx, dy))
-    _, infos = env.reset(seed=0)
-    assert infos["predator_0"]["state_name"] == expected
+    env.reset(seed=0)
+    assert env.describe("predator_0")["state_name"] == expected
 
 
 def test_a_learning_prey_sees_the_predator_in_its_own_table():
     env = predator_prey_v0.parallel_env(scenario=facing(1.0, prey_controller="learning", prey_heading=180.0))
-    _, infos = env.reset(seed=0)
-    assert infos["prey_0"]["state_name"] == "predator_far_centre"
+    env.reset(seed=0)
+    assert env.describe("prey_0")["state_name"] == "predator_far_centre"
 
 
 def test_capture_is_contact_and_ends_the_episode():
@@ -96,7 +96,10 @@ def test_predator_terms_for_capture_walls_and_obstacles():
     seen = []
     for _ in range(30):
         _, rewards, _, _, infos = env.step({"predator_0": 0})
-        seen.append((infos["predator_0"]["state_name"], infos["predator_0"]["reward_terms"], rewards["predator_0"]))
+        described = env.describe("predator_0")
+        terms = {k.removeprefix("reward_"): v for k, v in infos["predator_0"].items() if k.startswith("reward_")}
+        assert terms == described["reward_terms"]
+        seen.append((described["state_name"], terms, rewards["predator_0"]))
     in_front = [terms for state, terms, _ in seen if state == "object_front"]
     assert in_front and all(terms["obstacle"] == -10.0 for terms in in_front)
     assert all(terms["obstacle"] == 0.0 for state, terms, _ in seen if not state.startswith("object"))
@@ -108,7 +111,7 @@ def test_predator_terms_for_capture_walls_and_obstacles():
     env.reset(seed=0)
     while env.agents:
         _, rewards, _, _, infos = env.step({"predator_0": 0})
-    assert infos["predator_0"]["reward_terms"]["capture"] == 1000.0 and rewards["predator_0"] > 1000.0
+    assert infos["predator_0"]["reward_capture"] == 1000.0 and rewards["predator_0"] > 1000.0
 
 
 def test_learning_prey_is_penalised_when_captured():
@@ -118,8 +121,8 @@ def test_learning_prey_is_penalised_when_captured():
         _, rewards, terminations, _, infos = env.step({"predator_0": 0, "prey_0": 3})  # prey reverses: no escape
         if terminations["prey_0"]:
             break
-    assert terminations["prey_0"] and infos["prey_0"]["reward_terms"]["captured"] == -50.0
-    assert infos["prey_0"]["reward_terms"]["survive"] == 0.0
+    assert terminations["prey_0"] and infos["prey_0"]["reward_captured"] == -50.0
+    assert infos["prey_0"]["reward_survive"] == 0.0
 
 
 def test_wanderer_turns_away_from_a_wall():
@@ -151,7 +154,7 @@ def test_evasive_prey_turns_away_from_a_predator_it_sees():
 
 def test_same_seed_same_episode_for_every_agent():
     def trace(seed):
-        env = predator_prey_v0.parallel_env(scenario=TWO_V_TWO, max_steps=60)
+        env = predator_prey_v0.parallel_env(scenario=TWO_V_TWO, max_cycles=60)
         env.reset(seed=seed)
         rng = np.random.default_rng(seed)
         out = []

@@ -74,17 +74,19 @@ def test_reward_is_the_sum_of_named_terms():
     env.reset(seed=1)
     for _ in range(40):
         _, reward, _, _, info = env.step(0)
-        assert set(info["reward_terms"]) == {"state", "progress", "collision"}
-        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        terms = env.describe()["reward_terms"]
+        assert set(terms) == {"state", "progress", "collision"}
+        assert {k: info[f"reward_{k}"] for k in terms} == terms
+        assert reward == pytest.approx(sum(terms.values()))
 
 
 def test_progress_pays_for_driving_forwards_in_free_space():
     env = ObstacleAvoidanceEnv(progress_reward=1.0)
     env.reset(seed=3)
     _, _, _, _, info = env.step(0)
-    forwards = info["reward_terms"]["progress"]
+    forwards = info["reward_progress"]
     _, _, _, _, info = env.step(5)  # backwards
-    assert forwards > 0.4 and info["reward_terms"]["progress"] == 0.0
+    assert forwards > 0.4 and info["reward_progress"] == 0.0
 
 
 def test_bad_arguments_are_clear_errors():

@@ -51,13 +51,29 @@ def test_a_sweep_writes_one_row_per_run_and_a_rerun_skips_finished_runs(tmp_path
     pd.testing.assert_frame_equal(again, table)
 
 
-def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path):
-    table = sweep(load_protocol("obstacle_avoidance_explore"), {"env.reverse_speed": [30, 0]}, [0], tmp_path, workers=2,
+def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
+    import marl_robobo.experiments.sweep as sweeps
+
+    real = sweeps.train
+
+    def train(protocol, *args, **kwargs):  # a run that breaks at run time, as a full disk would
+        if protocol.env.get("reverse_speed") == 40:
+            raise OSError(28, "No space left on device")
+        return real(protocol, *args, **kwargs)
+
+    monkeypatch.setattr(sweeps, "train", train)
+    table = sweep(load_protocol("obstacle_avoidance_explore"), {"env.reverse_speed": [30, 40]}, [0], tmp_path, workers=1,
                   progress=False, **TINY)  # fmt: skip
     failed = table[table.status == "failed"]
-    assert len(failed) == 1 and failed["env.reverse_speed"].item() == 0
-    assert "reverse speed must be a wheel command in 1..100" in failed.error.item()
+    assert len(failed) == 1 and failed["env.reverse_speed"].item() == 40
+    assert "No space left on device" in failed.error.item()
     assert table[table.status == "ok"].coverage.notna().all()
+
+
+def test_a_setting_the_protocol_refuses_fails_before_any_run(tmp_path):
+    with pytest.raises(ValueError, match="reverse speed must be a wheel command in 1..100"):
+        sweep(load_protocol("obstacle_avoidance_explore"), {"env.reverse_speed": [30, 0]}, [0], tmp_path, progress=False, **TINY)
+    assert not (tmp_path / "runs").exists()
 
 
 def test_a_dask_cluster_gives_the_local_table(tmp_path):

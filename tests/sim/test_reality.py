@@ -227,8 +227,10 @@ def test_a_threshold_keeps_its_distance_on_either_response_curve(make_scenario, 
         ir_threshold=16.0, reality=reality,
     )
     # 16 in simulated-response units is about 12.5 cm.
-    assert env_for(0.10).reset(seed=0)[1]["state_name"] == "object_front"
-    assert env_for(0.15).reset(seed=0)[1]["state_name"] == "nothing"
+    near, far = env_for(0.10), env_for(0.15)
+    near.reset(seed=0)
+    far.reset(seed=0)
+    assert (near.describe()["state_name"], far.describe()["state_name"]) == ("object_front", "nothing")
 
 
 # --------------------------------------------------------------------------- camera
@@ -294,13 +296,13 @@ def test_a_tilt_offset_moves_the_horizon(make_scenario):
 RANGES = {"actuation": {"left_gain": [0.85, 1.0], "latency": [0.0, 0.06]}, "camera": {"jpeg_quality": [40, 95]}}
 
 
-def test_same_seed_same_draws_and_the_draws_are_in_info():
+def test_same_seed_same_draws_and_the_draws_are_described():
     draws = []
     for seed in (5, 5, 6):
         env = ForagingEnv(reality_ranges=RANGES)
-        _, info = env.reset(seed=seed)
+        env.reset(seed=seed)
         trajectory = [env.step(k % 6)[0] for k in range(50)]
-        draws.append((info["reality"], trajectory))
+        draws.append((env.describe()["reality"], trajectory))
     assert draws[0] == draws[1] and draws[0][0] != draws[2][0]
     drawn = draws[0][0]
     assert 0.85 <= drawn["actuation.left_gain"] <= 1.0 and isinstance(drawn["camera.jpeg_quality"], int)
@@ -310,8 +312,8 @@ def test_a_drawn_response_curve_recalibrates_the_states():
     env = ObstacleAvoidanceEnv("oa_walls", reality_ranges={"ir": {"response": ["simulation", "hardware"]}})
     seen = set()
     for seed in range(12):
-        _, info = env.reset(seed=seed)
-        response = info["reality"]["ir.response"]
+        env.reset(seed=seed)
+        response = env.drawn_reality["ir.response"]
         assert env.world.scenario.ir.response == env.task.ir.response == response
         seen.add(response)
     assert seen == {"simulation", "hardware"}
