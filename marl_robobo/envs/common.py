@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from gymnasium import spaces
 
 from marl_robobo.sim.geometry import IR_NAMES, WHEEL_SEPARATION
 from marl_robobo.sim.reality import RealityProfile, RealityRanges, load_reality
@@ -14,12 +15,12 @@ from marl_robobo.sim.sensors import hardware_curve, max_reading, simulated_equiv
 from marl_robobo.sim.vision import Blob
 from marl_robobo.tasks.perception import IRStates
 
-OBSERVATION_MODES = ("discrete", "features")
+OBSERVATION_MODES = ("discrete", "features", "normalized")
 
 
 def check_modes(observation: str, render_mode: str | None, render_modes: list[str]) -> None:
     if observation not in OBSERVATION_MODES:
-        raise ValueError(f"observation must be 'discrete' or 'features', got {observation!r}")
+        raise ValueError(f"observation must be one of {', '.join(map(repr, OBSERVATION_MODES))}, got {observation!r}")
     if render_mode is not None and render_mode not in render_modes:
         raise ValueError(f"render_mode must be one of {render_modes} or None, got {render_mode!r}")
 
@@ -95,6 +96,19 @@ def features(readings: np.ndarray, blob: Blob | None, with_blob: bool, low: np.n
     if with_blob:
         values += [1.0, blob.x, blob.cy / blob.frame_height, blob.area_fraction] if blob else [0.0, 0.0, 0.0, 0.0]
     return np.clip(np.array(values, dtype=np.float32), low, high)
+
+
+def feature_space(mode: str, high: np.ndarray) -> spaces.Box:
+    """``features``: Box(0, high), the readings in raw units; ``normalized``: Box(0, 1), each
+    feature divided by its largest value."""
+    top = high if mode == "features" else np.ones_like(high)
+    return spaces.Box(np.zeros_like(high), top.astype(np.float32), dtype=np.float32)
+
+
+def feature_observation(mode: str, readings: np.ndarray, blob: Blob | None, with_blob: bool, high: np.ndarray) -> np.ndarray:
+    """The observation of a ``features`` or ``normalized`` space (see :func:`feature_space`)."""
+    vector = features(readings, blob, with_blob, np.zeros_like(high), high)
+    return vector if mode == "features" else (vector / high).astype(np.float32)
 
 
 # ----------------------------------------------------------------------------- global state

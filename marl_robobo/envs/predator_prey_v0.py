@@ -25,8 +25,9 @@ from marl_robobo.envs.common import (
     close_viewer,
     controller_record,
     draw_reality,
+    feature_observation,
+    feature_space,
     feature_space_high,
-    features,
     ir_states,
     reality_options,
     show_frame,
@@ -167,9 +168,9 @@ class PredatorPreyEnv(ParallelEnv):
         self._names_of = [self._state_names(i) for i in range(len(self.scenario.robots))]
         n = len(self.task.actions)
         high = feature_space_high(self.scenario, with_blob=True)
+        self._feature_high = high
         self._observation_spaces = {
-            a: spaces.Discrete(12) if observation == "discrete" else spaces.Box(np.zeros_like(high), high, dtype=np.float32)
-            for a in self.possible_agents
+            a: spaces.Discrete(12) if observation == "discrete" else feature_space(observation, high) for a in self.possible_agents
         }
         self._action_spaces = {a: spaces.Discrete(n) for a in self.possible_agents}
         self.state_labels = state_labels(self.scenario, tuple(f"{self.scenario.robots[i].name}.captured" for i in self.prey))
@@ -209,8 +210,7 @@ class PredatorPreyEnv(ParallelEnv):
     def _observation(self, agent: str, readings, blob, state: int):
         if self.observation_mode == "discrete":
             return np.int64(state)  # a NumPy scalar, as PettingZoo's checks expect
-        space = self._observation_spaces[agent]
-        return features(readings, blob, True, space.low, space.high)
+        return feature_observation(self.observation_mode, readings, blob, True, self._feature_high)
 
     def agent_table_labels(self, agent: str) -> tuple[str, tuple[str, ...]]:
         """The task name and state labels of an agent's Q-table."""
@@ -287,6 +287,8 @@ class PredatorPreyEnv(ParallelEnv):
         n_actions, robots = len(self.task.actions), self.world.robots
         for agent in self.agents:
             action = actions[agent]
+            if isinstance(action, np.ndarray) and action.ndim == 0 and action.dtype.kind in "iu":
+                action = action.item()  # a 0-d array, as Gymnasium accepts it
             if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)) or not 0 <= action < n_actions:
                 raise ValueError(f"action of {agent} must be an integer in 0..{n_actions - 1}, got {action!r}")
             robots[self.robot_of[agent]].set_wheels(*wheel_commands(self.task.actions[int(action)], self.np_random))

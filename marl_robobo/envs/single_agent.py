@@ -12,11 +12,12 @@ from gymnasium.error import ResetNeeded
 
 from marl_robobo.envs.common import (
     check_modes,
+    close_viewer,
     controller_record,
     draw_reality,
-    close_viewer,
+    feature_observation,
+    feature_space,
     feature_space_high,
-    features,
     ir_states,
     reality_options,
     show_frame,
@@ -66,8 +67,8 @@ class RoboboTaskEnv(gym.Env):
         if observation == "discrete":
             self.observation_space = spaces.Discrete(len(task.states))
         else:
-            high = feature_space_high(self.scenario, task.needs_camera)
-            self.observation_space = spaces.Box(np.zeros_like(high), high, dtype=np.float32)
+            self._feature_high = feature_space_high(self.scenario, task.needs_camera)
+            self.observation_space = feature_space(observation, self._feature_high)
         self.coverage = Coverage(self.scenario)
         physics = self.scenario.physics
         # The farthest one step can drive: both wheels at full speed for the control step.
@@ -83,9 +84,8 @@ class RoboboTaskEnv(gym.Env):
 
     def _observation(self, readings: np.ndarray, blob, state: int):
         if self.observation_mode == "discrete":
-            return state
-        space = self.observation_space
-        return features(readings, blob, self.detector is not None, space.low, space.high)
+            return np.int64(state)  # as Discrete.sample() and PettingZoo's environments give it
+        return feature_observation(self.observation_mode, readings, blob, self.detector is not None, self._feature_high)
 
     def _info(self, readings, blob, state: int, terms: dict[str, float], **events) -> dict:
         info = {"state": int(state), "ir": readings.astype(np.float64), "sees_target": blob is not None,
@@ -220,7 +220,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     win instead whenever a back sensor reads higher than every front one.
 
     ``features``: ``Box(0, max_reading, (8,), float32)``, the eight IR readings in the order
-    BackL, BackR, FrontL, FrontR, FrontC, FrontRR, BackC, FrontLL.
+    BackL, BackR, FrontL, FrontR, FrontC, FrontRR, BackC, FrontLL. ``normalized``: the same
+    divided by the largest reading, ``Box(0, 1)``, for networks.
 
     ## Rewards
     The state's reward above (named term ``state``). With ``progress_reward=w`` a second
@@ -252,8 +253,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     leaves it to Gymnasium's ``TimeLimit`` instead (``max_episode_steps``, 1000 by default).
 
     ## Arguments
-    ``scenario`` (name or path, default ``"oa_walls"``), ``observation`` (``"discrete"`` or
-    ``"features"``), ``max_steps``, ``ir_threshold``, ``ir_priority`` (``"front"`` or
+    ``scenario`` (name or path, default ``"oa_walls"``), ``observation`` (``"discrete"``,
+    ``"features"`` or ``"normalized"``), ``max_steps``, ``ir_threshold``, ``ir_priority`` (``"front"`` or
     ``"stronger"``), ``progress_reward``,
     ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
     ``reverse_speed`` (the wheel command of ``backwards``, 60), ``render_mode`` (``"rgb_array"``),
@@ -262,7 +263,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     (domain randomization, ``{section: {field: [low, high]}}``: one draw per episode from the
     env's generator, in ``describe()["reality"]`` and ``drawn_reality``). ``render_mode``
     ``"rgb_array"`` returns the top-down view with the camera frame; ``"human"`` shows it in a
-    Matplotlib window. ``ir_threshold`` is in
+    Matplotlib window. ``render_size`` is the arena's longer side in pixels: the frame adds
+    the walls' margin and, beside the arena, the camera frame at the arena's height (360 gives
+    396 x 924 on a square arena). ``ir_threshold`` is in
     simulated-response units, a distance, and keeps it under a profile's hardware IR curve.
     """
 

@@ -1,0 +1,78 @@
+"""Environment steps per second of Foraging batched: one env in this process, marl_robobo's
+native vector env on 1..k workers, and Gymnasium's Sync and Async vector envs (SuperSuit's
+vector env for a Gymnasium environment, ``gym_vec_env_v0``, is Gymnasium's own).
+
+Run: ``python benchmarks/bench_vector.py`` (``--workers 2`` on a 2-core machine). Every
+vectorizer steps the same number of environments with random actions; the figure is env-steps
+(one step of one environment) per wall second, best of the repeats, and the cost per step in
+microseconds of wall time. The target: the native env on k workers reaches >= 0.8 x k times
+the single env's rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import marl_robobo  # noqa: F401  (registers the environments)
+from marl_robobo.envs import ForagingEnv
+from marl_robobo.vector import RoboboVectorEnv
+
+
+def single_rate(steps: int) -> float:
+    env = ForagingEnv(observation="normalized")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 6, steps).tolist()
+    start = time.perf_counter()
+    for a in actions:
+        *_, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def vector_rate(envs, steps: int) -> float:
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    batches = max(1, steps // envs.num_envs)
+    actions = [rng.integers(0, 6, envs.num_envs) for _ in range(batches)]
+    envs.step(actions[0])  # start-up outside the clock
+    start = time.perf_counter()
+    for a in actions:
+        envs.step(a)
+    return batches * envs.num_envs / (time.perf_counter() - start)
+
+
+def gym_envs(kind: str, n: int):
+    fns = [lambda: ForagingEnv(observation="normalized") for _ in range(n)]
+    return gym.vector.SyncVectorEnv(fns) if kind == "sync" else gym.vector.AsyncVectorEnv(fns)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=6000, help="env-steps per measurement")
+    parser.add_argument("--envs", type=int, default=16, help="environments per vectorizer")
+    parser.add_argument("--workers", type=int, default=2, help="the most worker processes")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    one = max(single_rate(args.steps) for _ in range(args.repeats))
+    print(f"Foraging, normalized features, random actions; {args.envs} environments per vectorizer, best of {args.repeats}")
+    print(f"{'vectorizer':<34} {'env-steps/s':>12} {'us/step':>9} {'x one env':>10}")
+    print(f"{'one env, in process':<34} {one:>12,.0f} {1e6 / one:>9.1f} {1.0:>10.2f}")
+    rows = [(f"marl_robobo.vector, {w} worker{'s' if w > 1 else ''}", lambda w=w: RoboboVectorEnv("foraging", args.envs, w, observation="normalized"))
+            for w in range(1, args.workers + 1)]  # fmt: skip
+    rows += [("gymnasium SyncVectorEnv", lambda: gym_envs("sync", args.envs)),
+             (f"gymnasium AsyncVectorEnv ({args.envs} procs)", lambda: gym_envs("async", args.envs)),
+             (f"gymnasium AsyncVectorEnv ({args.workers} procs)", lambda: gym_envs("async", args.workers))]  # fmt: skip
+    for label, make in rows:
+        envs = make()
+        rate = max(vector_rate(envs, args.steps) for _ in range(args.repeats))
+        envs.close()
+        print(f"{label:<34} {rate:>12,.0f} {1e6 / rate:>9.1f} {rate / one:>10.2f}")
+
+
+if __name__ == "__main__":
+    main()
