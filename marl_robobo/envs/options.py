@@ -8,11 +8,7 @@ import types
 import typing
 
 from marl_robobo.envs.predator_prey_v0 import PredatorPreyEnv
-from marl_robobo.envs.single_agent import (
-    ForagingEnv,
-    ObstacleAvoidanceEnv,
-    RoboboTaskEnv,
-)
+from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv, RoboboTaskEnv
 from marl_robobo.sim.scenario import ScenarioError
 from marl_robobo.tasks.predator_prey import PreyRewards
 
