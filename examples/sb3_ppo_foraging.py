@@ -2,7 +2,9 @@
 
 The paper's reward pays for seeing food close, not for eating it, and PPO learns exactly that:
 to hover in front of an item. Paying for each item eaten (``food_reward``, here 2000 per item)
-is what teaches it to eat. Run: ``python examples/sb3_ppo_foraging.py --timesteps 200000``.
+is what teaches it to eat: after 600 000 steps (about 7 minutes on 2 cores) it eats all 7
+items in every test episode, where a random policy eats about 1. Run:
+``python examples/sb3_ppo_foraging.py``.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ def food_eaten(policy, episodes: int, seed: int) -> list[int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=200_000)
+    parser.add_argument("--timesteps", type=int, default=600_000)
     parser.add_argument("--envs", type=int, default=8)
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)

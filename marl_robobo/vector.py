@@ -178,7 +178,8 @@ class RoboboVectorEnv(VectorEnv):
         self._block = _Block(make, rows[0], self._buffers, self._info_keys)
         if workers == 1:
             return
-        context = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        # not fork: a forked child of a process with threads (OpenCV's, a trainer's) can deadlock
+        context = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
         for block_rows in rows[1:]:
             parent, child = context.Pipe()
             process = context.Process(target=_worker, args=(child, make, block_rows, specs, self._buffers.names, self._info_keys),
