@@ -22,9 +22,9 @@ from stable_baselines3.common.utils import set_random_seed
 from marl_robobo.envs import predator_prey_v0
 
 # The scripted wanderer prey. The predator is paid 2000 a capture on top of the paper's state
-# rewards; with the Q-learning protocols' wall and obstacle penalties as well (-20, -10), PPO
-# learns to keep away from everything, the prey included (no capture in 20 episodes after
-# 300 000 steps), and without them it catches the prey in all 20.
+# rewards, and nothing else: with the Q-learning protocols' terms instead (1000 a capture, -20
+# touching a wall, -10 in an object state) PPO learned to keep away from everything, the prey
+# included (no capture in 20 episodes after 300 000 steps); with these it catches it in all 20.
 ENV = {"scenario": "predator_prey", "observation": "normalized", "capture_reward": 2000.0,
        "max_cycles": 500}  # fmt: skip
 
