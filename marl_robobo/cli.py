@@ -436,7 +436,7 @@ def _check_writable(folder: Path) -> None:
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise click.BadParameter(f"{folder} is a file; a folder is needed here", param_hint="--out")
-    existing = next(p for p in (folder, *folder.parents) if p.exists() or p == Path(p.anchor) or p == Path("."))
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), Path.cwd())
     if not existing.is_dir():
         raise click.BadParameter(f"cannot write to {folder}: {existing} is a file", param_hint="--out")
     if not os.access(existing, os.W_OK | os.X_OK):
