@@ -202,7 +202,7 @@ def _cotraining_curves(metrics):
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
 @click.option("--scenario", required=True, help="Scenario name or .toml file, trained on or not.")
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
-@click.option("--steps", type=click.IntRange(1), default=1000, show_default=True)
+@click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: an epoch of the task (1000; predator-prey 500).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
@@ -218,6 +218,7 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
 
     if out:
         _check_writable(out.parent)
+    steps = steps or (500 if task == "predator_prey" else 1000)
     try:
         if task == "predator_prey":
             tables, options = _driver(task, policy, table_path, env_options)

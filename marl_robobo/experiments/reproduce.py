@@ -219,7 +219,7 @@ def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
             )
             lines.append(by_run.to_markdown() + "\n")
         elif task == "foraging":
-            done = ev.assign(all_food=ev.food_collected == ev.food_collected.max())
+            done = ev.assign(all_food=ev.steps_to_all_food.notna())  # every item eaten within the episode
             summary = done.groupby("policy").agg(
                 food=("food_collected", "mean"), all_food_share=("all_food", "mean"),
                 median_steps_to_all_food=("steps_to_all_food", "median"), steps_per_food=("steps_per_food", "median"),

@@ -76,5 +76,17 @@ def test_notebooks_execute(results, notebook, monkeypatch):
     assert any(o.get("output_type") == "display_data" for c in nb.cells for o in c.get("outputs", []))
 
 
+def test_a_notebook_run_from_its_folder_finds_the_results(results, tmp_path, monkeypatch):
+    """As a user starts Jupyter in notebooks/ after `marl-robobo reproduce --out results`."""
+    import shutil
+
+    monkeypatch.delenv("MARL_ROBOBO_RESULTS", raising=False)
+    shutil.copytree(results, tmp_path / "results")
+    (tmp_path / "notebooks").mkdir()
+    nb = nbformat.read(NOTEBOOKS[0], as_version=4)
+    NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path / "notebooks")}}).execute()
+    assert any(o.get("output_type") == "display_data" for c in nb.cells for o in c.get("outputs", []))
+
+
 def test_four_notebooks_ship():
     assert {p.stem for p in NOTEBOOKS} == {"obstacle_avoidance", "foraging", "predator_prey", "cotraining"}

@@ -91,6 +91,30 @@ def test_the_readme_python_examples_run():
         exec(compile(block, "README", "exec"), namespace)
 
 
+# what each command of the README's CLI block gets on top, to run on a tiny budget
+TINY = {"train": ["--epochs", "1", "--steps", "10", "--no-evaluate"], "evaluate": ["--episodes", "1", "--steps", "10"],
+        "render": ["--steps", "3", "--size", "120"], "rollout": ["--size", "120"], "scenarios": [],
+        "sweep": ["--epochs", "1", "--steps", "10", "--episodes", "1", "--evaluate", "oa_walls"],
+        "transfer": ["--episodes", "1", "--steps", "10"]}  # fmt: skip
+
+
+def test_the_readme_cli_block_runs_in_order(tmp_path, monkeypatch):
+    import glob
+    import re
+    import shlex
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```bash\n(.*?)```", readme, re.S) if "marl-robobo train" in b)
+    monkeypatch.chdir(tmp_path)
+    commands = [shlex.split(line.split("#")[0]) for line in block.splitlines() if line.startswith("marl-robobo")]
+    assert len(commands) >= 8
+    for argv in commands:
+        args = [expanded for arg in argv[1:] for expanded in (sorted(glob.glob(arg)) if "*" in arg else [arg])]
+        result = CliRunner().invoke(main, [*args, *TINY[args[0]]])
+        assert result.exit_code == 0, f"{' '.join(argv)}:\n{result.output}"
+
+
 def test_a_table_is_evaluated_in_the_world_it_was_trained_in(tmp_path):
     import pandas as pd
 
