@@ -97,16 +97,14 @@ def _commit(run: RunDirectory, completed: int, tables: dict[str, QTable], rows: 
     checkpoint = {"completed_epochs": completed, "agents": list(tables), "tables": {n: t.to_dict() for n, t in tables.items()},
                   "metrics": rows, **extra}  # fmt: skip
     write_json_atomic(run.checkpoint, checkpoint)
-    _write_views(run, checkpoint)
+    _write_files(run, tables, rows)
 
 
-def _write_views(run: RunDirectory, checkpoint: dict) -> dict[str, QTable]:
-    tables = {name: QTable.from_dict(data, str(run.checkpoint)) for name, data in checkpoint.get("tables", {}).items()}
+def _write_files(run: RunDirectory, tables: dict[str, QTable], rows: list[dict]) -> None:
     for name, table in tables.items():
         table.save(table_file(run, name))
-    if checkpoint.get("metrics"):
-        write_text_atomic(run.metrics, pd.DataFrame(checkpoint["metrics"]).to_csv(index=False))
-    return tables
+    if rows:
+        write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
 
 
 def _restore(run: RunDirectory, checkpoint: dict) -> tuple[int, list[dict], dict[str, QTable]]:
@@ -116,7 +114,10 @@ def _restore(run: RunDirectory, checkpoint: dict) -> tuple[int, list[dict], dict
         done = checkpoint["completed_epochs"]
         rows = pd.read_csv(run.metrics).to_dict("records") if done else []
         return done, rows, load_tables(run.path)
-    return checkpoint["completed_epochs"], list(checkpoint["metrics"]), _write_views(run, checkpoint)
+    tables = {name: QTable.from_dict(data, str(run.checkpoint)) for name, data in checkpoint["tables"].items()}
+    rows = list(checkpoint["metrics"])
+    _write_files(run, tables, rows)
+    return checkpoint["completed_epochs"], rows, tables
 
 
 def _train(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None,
