@@ -144,8 +144,10 @@ def load_protocol(name_or_path: str | Path) -> Protocol:
 
 def check_protocol(protocol: Protocol) -> None:
     """Everything a run will need, checked before it starts: a plain name, scenarios that exist
-    (stages and evaluation), the learning rates' ranges, epsilon within [0, 1] in every epoch,
-    env options the task's environment takes with values it accepts, and the randomization.
+    (stages and evaluation), the learning rates' ranges, env options the task's environment
+    takes with values it accepts, and the randomization. (Epsilon stays within [0, 1] in every
+    epoch by the bounds of :class:`EpsilonSpec`'s fields: start and end in [0, 1], a
+    non-negative drop, a decay in [0, 1].)
     A :class:`~marl_robobo.sim.scenario.ScenarioError` names the file and the key."""
     source = protocol.source
     try:
@@ -167,12 +169,6 @@ def check_protocol(protocol: Protocol) -> None:
         raise ScenarioError(source, "learning.alpha", "a learning rate in (0, 1]", alpha)
     if not 0 <= gamma <= 1:
         raise ScenarioError(source, "learning.gamma", "a discount in [0, 1]", gamma)
-    for i, stage in enumerate(protocol.stages):
-        schedule = stage.epsilon.schedule()
-        for epoch in range(stage.epochs):
-            if not 0 <= schedule(epoch) <= 1:
-                raise ScenarioError(source, f"stages[{i}].epsilon", f"an exploration rate within [0, 1] in every epoch; "
-                                    f"epoch {epoch} of the stage gets {schedule(epoch):g}", dataclasses.asdict(stage.epsilon))  # fmt: skip
     if protocol.refine.active and protocol.task == "predator_prey":
         raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
     try:
