@@ -11,6 +11,7 @@ in, so the results are the same on any backend and any worker count.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import traceback
 from dataclasses import dataclass
@@ -27,15 +28,25 @@ class Failure:
     traceback: str
 
 
-def _indexed(function: Callable, index: int, args: tuple) -> tuple[int, Any]:
+def _indexed(function: Callable, index: int, args: tuple, cwd: str | None = None) -> tuple[int, Any]:
+    _enter(cwd)
     return index, function(*args)
 
 
-def _guarded(function: Callable, index: int, args: tuple) -> tuple[int, Any]:
+def _guarded(function: Callable, index: int, args: tuple, cwd: str | None = None) -> tuple[int, Any]:
     try:
+        _enter(cwd)
         return index, function(*args)
     except Exception as err:  # noqa: BLE001 (reported, the other jobs go on)
         return index, Failure(f"{type(err).__name__}: {err}", traceback.format_exc())
+
+
+def _enter(cwd: str | None) -> None:
+    """Run a job in the caller's working directory, so that its relative paths mean what they
+    meant there: a worker process outlives the call that started it (joblib keeps its pool),
+    and the caller may have moved since. A remote worker without that folder stays where it is."""
+    if cwd is not None and os.path.isdir(cwd):
+        os.chdir(cwd)
 
 
 @contextlib.contextmanager
@@ -96,7 +107,8 @@ def run_jobs(
             if in_process:
                 outcomes = (call(function, i, args) for i, args in enumerate(jobs))
             else:
-                outcomes = Parallel(return_as="generator_unordered")(delayed(call)(function, i, args) for i, args in enumerate(jobs))
+                cwd = os.getcwd()
+                outcomes = Parallel(return_as="generator_unordered")(delayed(call)(function, i, args, cwd) for i, args in enumerate(jobs))
             for index, result in outcomes:
                 if isinstance(result, Failure):
                     failed += 1

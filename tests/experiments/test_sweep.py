@@ -100,3 +100,17 @@ def test_a_ray_cluster_gives_the_local_table(tmp_path):
     ray = sweep(OA, {"alpha": [0.05]}, [0, 1], tmp_path / "ray", workers=2, backend="ray", progress=False, **TINY)
     columns = [c for c in local.columns if c != "run"]
     pd.testing.assert_frame_equal(local[columns], ray[columns])
+
+
+def test_parallel_jobs_see_the_callers_working_directory(tmp_path, monkeypatch):
+    """A worker pool outlives the call that started it; relative paths in a later call, made
+    from another folder, still mean that folder."""
+    from pathlib import Path
+
+    from marl_robobo.experiments.engine import run_jobs
+
+    for name in ("first", "second"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "marker.txt").write_text(name)
+        monkeypatch.chdir(tmp_path / name)
+        assert run_jobs(Path.read_text, [(Path("marker.txt"),)] * 2, workers=2, progress=False) == [name, name]
