@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from marl_robobo.envs import ObstacleAvoidanceEnv
-from marl_robobo.vector import RoboboVectorEnv
+from marl_robobo.vector import ChaseVectorEnv, RoboboVectorEnv
 
 
 def rollout(envs, steps: int, seed: int = 0):
@@ -71,3 +71,59 @@ def test_bad_use_is_a_clear_error():
     envs.close()
     with pytest.raises(RuntimeError, match="closed"):
         envs.step([0, 0])
+
+
+def chase_rollout(envs, steps: int):
+    rng = np.random.default_rng(1)
+    out = [envs.reset(seed=3)[0]]
+    for _ in range(steps):
+        actions = {a: rng.integers(0, 6, envs.num_envs) for a in envs.possible_agents}
+        observations, rewards, terminations, truncations, infos = envs.step(actions)
+        out.append((observations, rewards, terminations, envs.state(), envs.active))
+    return out
+
+
+def test_the_batched_chase_is_the_same_on_one_worker_or_two():
+    runs = []
+    for workers in (1, 2):
+        envs = ChaseVectorEnv(num_envs=3, workers=workers, scenario="predator_prey_learning", max_cycles=15)
+        runs.append(chase_rollout(envs, 40))
+        envs.close()
+    flat = lambda x: [v for item in (x if isinstance(x, tuple) else (x,)) for v in (item.values() if isinstance(item, dict) else [item])]  # noqa: E731
+    assert all(all(np.array_equal(p, q) for p, q in zip(flat(x), flat(y))) for x, y in zip(*runs))
+
+
+def test_each_batched_chase_is_the_parallel_env_alone():
+    from marl_robobo.envs import predator_prey_v0
+
+    envs = ChaseVectorEnv(num_envs=2, workers=2, scenario="predator_prey_learning", max_cycles=500)
+    observations, _ = envs.reset(seed=10)
+    single = predator_prey_v0.parallel_env(scenario="predator_prey_learning", max_cycles=500)
+    alone, _ = single.reset(seed=11)  # world 1 is seeded seed + 1
+    assert envs.state().shape == (2, single.state_space.shape[0])
+    assert all(observations[a][1] == alone[a] for a in single.possible_agents)
+    rng = np.random.default_rng(0)
+    while single.agents:
+        actions = {a: rng.integers(0, 6, 2) for a in envs.possible_agents}
+        observations, rewards, terminations, _, infos = envs.step(actions)
+        alone, alone_rewards, alone_terminations, _, alone_infos = single.step({a: int(actions[a][1]) for a in single.agents})
+        assert np.array_equal(envs.state()[1], single.state())
+        for agent in alone:
+            assert observations[agent][1] == alone[agent] and rewards[agent][1] == alone_rewards[agent]
+            assert terminations[agent][1] == alone_terminations[agent] and infos[agent]["captures"][1] == alone_infos[agent]["captures"]
+        assert {a for a in envs.possible_agents if envs.active[a][1]} == set(single.agents)
+    envs.close()
+
+
+def test_a_finished_chase_resets_in_the_next_step():
+    envs = ChaseVectorEnv(num_envs=1, workers=1, max_cycles=2)
+    envs.reset(seed=0)
+    act = {"predator_0": np.zeros(1, dtype=np.int64)}
+    envs.step(act)
+    *_, truncations, _ = envs.step(act)
+    assert truncations["predator_0"].all() and not envs.active["predator_0"].any()
+    _, rewards, _, truncations, _ = envs.step(act)  # the reset step
+    assert not truncations["predator_0"].any() and envs.active["predator_0"].all() and (rewards["predator_0"] == 0).all()
+    with pytest.raises(ValueError, match="a dict with an array of 1 actions for each of"):
+        envs.step([0])
+    envs.close()
