@@ -78,7 +78,7 @@ def main() -> None:
 
     print(f"\n{'robots':>6} {'env-steps/s':>12} {'agent-steps/s':>14} {'us per robot-step':>18}")
     for n in (2, 4, 8, 16):
-        env = predator_prey_v0.parallel_env(scenario=crowd(n), max_steps=10**9)
+        env = predator_prey_v0.parallel_env(scenario=crowd(n), max_cycles=10**9)
         steps = max(200, args.steps // n)
         rate = max(agent_steps_per_second(env, steps) for _ in range(max(2, args.repeats // 2)))
         print(f"{n:>6} {rate / n:>12,.0f} {rate:>14,.0f} {1e6 / rate:>18.1f}")
