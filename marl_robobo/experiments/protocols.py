@@ -15,15 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from marl_robobo.envs.options import check_env_options
-from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
+from marl_robobo.envs.options import ENV_CLASSES, check_env_options
 from marl_robobo.experiments.refinement import RefineSpec
 from marl_robobo.experiments.runs import check_plain_name
 from marl_robobo.learning.schedules import make_schedule
 from marl_robobo.sim.reality import RealityRanges, builtin_profiles, load_reality
 from marl_robobo.sim.scenario import ScenarioError, builtin_dir, builtin_scenarios, load_scenario, parse_record, read_text_file, read_toml
 
-ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
+ENVS = {task: cls for task, cls in ENV_CLASSES.items() if task != "predator_prey"}  # the single-robot tasks
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,6 @@ map and their mean over maps, and ``status`` and ``error`` for a run that failed
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import itertools
 import json
 import re
@@ -24,9 +23,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from marl_robobo.envs.options import env_option_types
 from marl_robobo.experiments.engine import Failure, run_jobs
 from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
-from marl_robobo.experiments.protocols import ENVS, Protocol, check_protocol
+from marl_robobo.experiments.protocols import Protocol, check_protocol
 from marl_robobo.experiments.runs import jsonable, load_tables, run_dir_name
 from marl_robobo.experiments.training import train
 from marl_robobo.sim.scenario import parse_record
@@ -77,11 +77,8 @@ def _paths(protocol: Protocol) -> list[str]:
     stage = protocol.stages[0]
     paths += [f"stages.{f.name}" for f in dataclasses.fields(stage) if f.name not in ("epsilon", "scenario")]
     paths += [f"stages.epsilon.{f.name}" for f in dataclasses.fields(stage.epsilon)]
-    env_class = ENVS.get(protocol.task)
-    if env_class is None:
-        from marl_robobo.envs.predator_prey_v0 import PredatorPreyEnv as env_class
-    skip = {"self", "scenario", "max_steps", "max_cycles", "render_mode", "render_size", "observation", "kwargs", "reality", "reality_ranges"}
-    paths += [f"env.{name}" for name in inspect.signature(env_class.__init__).parameters if name not in skip]
+    not_swept = {"render_size", "observation", "reality", "reality_ranges"}  # display, and [randomization]'s
+    paths += [f"env.{name}" for name in env_option_types(protocol.task) if name not in not_swept]
     return paths
 
 
