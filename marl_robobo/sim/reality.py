@@ -37,6 +37,7 @@ from typing import Literal
 
 import cv2
 import numpy as np
+from numba import njit
 
 from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.sim.scenario import Scenario, ScenarioError, builtin_dir, parse_record, read_text_file, read_toml
@@ -288,6 +289,45 @@ def _split_noise(noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(rounded, 0).astype(np.uint8), np.maximum(-rounded, 0).astype(np.uint8)
 
 
+@njit(cache=True)
+def _sensed_ir(
+    readings, nearest, gain, offset, normals, noise_near, noise_far, noise_abs, ir_range, dead, stuck, any_stuck,
+    first, first_set, max_reading, integer, out,
+):  # fmt: skip
+    """The perturbed readings, before the robot's reporting, into ``out``: each sensor's gain
+    and offset, relative noise growing with distance (``normals[0]``), absolute noise (the last
+    of ``normals``), dead sensors at 0, stuck ones at ``first`` (filled here when not
+    ``first_set``), clipped to the largest reading and rounded when ``integer``."""
+    relative = noise_near != 0.0 or noise_far != 0.0
+    last = normals.shape[0] - 1
+    for i in range(readings.shape[0]):
+        for j in range(readings.shape[1]):
+            value = readings[i, j] * gain[i, j] + offset[i, j]
+            if relative:
+                reach = min((nearest[i, j] if math.isfinite(nearest[i, j]) else ir_range) / ir_range, 1.0)
+                value = value * (1.0 + (noise_near + (noise_far - noise_near) * reach) * normals[0, i, j])
+            if noise_abs != 0.0:
+                value = value + noise_abs * normals[last, i, j]
+            if dead[i, j]:
+                value = 0.0
+            if any_stuck:
+                if not first_set:
+                    first[i, j] = value
+                if stuck[i, j]:
+                    value = first[i, j]
+            value = min(max(value, 0.0), max_reading)
+            out[i, j] = np.rint(value) if integer else value
+
+
+@njit(cache=True)
+def _hold_moved(values, held, band):
+    """Sample and hold: a held reading takes the new value only when it moved by more than ``band``."""
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if abs(values[i, j] - held[i, j]) > band:
+                held[i, j] = values[i, j]
+
+
 class RealityEpisode:
     """A profile brought to one episode of a world: the per-episode draws (sensor gains,
     offsets, dead sensors) and the state the robot's reporting keeps (held IR readings, the
@@ -298,14 +338,15 @@ class RealityEpisode:
         ir, shape = profile.ir, (n_robots, len(IR_NAMES))
         self.ir_gain = ir.gain * (1.0 + ir.gain_spread * rng.standard_normal(shape)) if ir.gain_spread else np.full(shape, ir.gain)
         self.ir_gain = np.maximum(self.ir_gain, 0.0)
-        self.ir_offset = ir.offset + (ir.offset_spread * rng.standard_normal(shape) if ir.offset_spread else 0.0)
+        self.ir_offset = ir.offset + (ir.offset_spread * rng.standard_normal(shape) if ir.offset_spread else np.zeros(shape))
         self.dead = np.zeros(shape, dtype=bool)
         self.dead[:, [IR_NAMES.index(n) for n in ir.dead]] = True
         if ir.dead_probability:
             self.dead |= rng.random(shape) < ir.dead_probability
         self.stuck = np.zeros(shape, dtype=bool)
         self.stuck[:, [IR_NAMES.index(n) for n in ir.stuck]] = True
-        self._any_dead, self._any_stuck = bool(self.dead.any()), bool(self.stuck.any())
+        self._any_stuck = bool(self.stuck.any())
+        self._no_normals = np.zeros((1, *shape))  # stands in for draws a profile does not make
         self._first_ir: np.ndarray | None = None
         self._held_ir: np.ndarray | None = None
         self._next_status = 0.0
@@ -318,30 +359,26 @@ class RealityEpisode:
 
     def ir(self, readings: np.ndarray, nearest: np.ndarray, time: float) -> np.ndarray:
         """What the robots report, from the readings the response curve gives at ``time`` (s)."""
-        ir, rng = self.profile.ir, self.rng
-        values = readings * self.ir_gain + self.ir_offset
-        if ir.noise_near or ir.noise_far:
-            reach = np.minimum(np.where(np.isfinite(nearest), nearest, self.ir_range) / self.ir_range, 1.0)
-            relative = ir.noise_near + (ir.noise_far - ir.noise_near) * reach
-            values = values * (1.0 + relative * rng.standard_normal(values.shape))
-        if ir.noise_abs:
-            values = values + ir.noise_abs * rng.standard_normal(values.shape)
-        if self._any_dead:
-            values[self.dead] = 0.0
-        if self._any_stuck:
-            if self._first_ir is None:
-                self._first_ir = values.copy()
-            values[self.stuck] = self._first_ir[self.stuck]
-        np.clip(values, 0.0, self.max_reading, out=values)
-        if ir.integer:
-            np.rint(values, out=values)
+        ir = self.profile.ir
+        terms = bool(ir.noise_near or ir.noise_far) + bool(ir.noise_abs)
+        normals = self.rng.standard_normal((terms, *readings.shape)) if terms else self._no_normals
+        if self._any_stuck and self._first_ir is None:
+            self._first_ir = np.empty_like(readings)
+            first_set = False
+        else:
+            first_set = True
+        first = self._first_ir if self._first_ir is not None else self._no_normals[0]
+        values = np.empty_like(readings)
+        _sensed_ir(
+            readings, nearest, self.ir_gain, self.ir_offset, normals, ir.noise_near, ir.noise_far, ir.noise_abs,
+            self.ir_range, self.dead, self.stuck, self._any_stuck, first, first_set, self.max_reading, ir.integer, values,
+        )  # fmt: skip
         if not (ir.band or ir.status_period):
             return values
         if self._held_ir is None:  # the first status reports every reading
             self._held_ir = values
         elif time + 1e-9 >= self._next_status:
-            moved = np.abs(values - self._held_ir) > ir.band
-            self._held_ir = np.where(moved, values, self._held_ir)
+            _hold_moved(values, self._held_ir, ir.band)
         if ir.status_period and time + 1e-9 >= self._next_status:
             self._next_status = (math.floor(time / ir.status_period + 1e-9) + 1) * ir.status_period
         return self._held_ir.copy()

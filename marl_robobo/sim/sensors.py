@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import ast
 import functools
+import math
 from dataclasses import dataclass
 from importlib import resources
 
 import numpy as np
+from numba import njit
 
 from marl_robobo.sim.geometry import IR_NAMES, IR_SENSORS
 from marl_robobo.sim.raycast import cast_ir
@@ -49,10 +51,19 @@ class HardwareCurve:
     def floor_values(self) -> tuple[float, ...]:
         return tuple(float(f) for f in self.floor)
 
-    def __call__(self, nearest: np.ndarray, hit: np.ndarray) -> np.ndarray:
-        d = np.maximum(nearest, MIN_DISTANCE)
-        return np.rint(np.minimum(self.floor + np.where(hit, self.gain * d**-self.exponent, 0.0), self.peak))
+    def __call__(self, nearest: np.ndarray) -> np.ndarray:
+        """Readings (N, 8) of the nearest hits (N, 8, m; inf where nothing is in range)."""
+        out = np.empty_like(nearest)
+        _hardware_readings(nearest, self.floor, self.gain, self.exponent, self.peak, MIN_DISTANCE, out)
+        return out
 
+
+@njit(cache=True)
+def _hardware_readings(nearest, floor, gain, exponent, peak, min_distance, out):
+    for i in range(nearest.shape[0]):
+        for j in range(nearest.shape[1]):
+            excess = gain * max(nearest[i, j], min_distance) ** -exponent if math.isfinite(nearest[i, j]) else 0.0
+            out[i, j] = np.rint(min(floor[j] + excess, peak))
 
 
 def simulated_equivalent(readings, rays: int = 3) -> list[float]:
@@ -107,7 +118,7 @@ def ir_readings(poses: np.ndarray, scene, spec) -> tuple[np.ndarray, np.ndarray]
         scene.edges, scene.edge_obj, scene.circles, scene.circle_obj, scene.obj_ir, scene.obj_active, readings, nearest,
     )  # fmt: skip
     if spec.response == "hardware":
-        readings = hardware_curve()(nearest, np.isfinite(nearest))
+        readings = hardware_curve()(nearest)
     return readings, nearest
 
 

@@ -15,6 +15,7 @@ simulator, bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -308,9 +309,10 @@ class World:
         under the traction limit in this rigid model; a real robot's wheels slip, so each push
         moves the robot by what it moves a free body in a substep (F dt^2 / m). The step's
         pushes add up to one normal draw with sqrt(substeps) times the std, taken at its end."""
-        act, dt2 = self.reality.actuation, self._dt * self._dt
-        spread = np.sqrt(substeps) * np.array([act.force_std, act.force_std, act.torque_std])
-        for robot, (fx, fy, torque) in zip(self.robots, (self.rng.standard_normal((len(self.robots), 3)) * spread).tolist()):
+        act, dt2, root = self.reality.actuation, self._dt * self._dt, math.sqrt(substeps)
+        force, twist = root * act.force_std, root * act.torque_std
+        for robot, (nx, ny, nt) in zip(self.robots, self.rng.standard_normal((len(self.robots), 3)).tolist()):
+            fx, fy, torque = nx * force, ny * force, nt * twist
             body = robot._body_ptr
             position = _cp.cpBodyGetPosition(body)
             mass, moment = _cp.cpBodyGetMass(body), _cp.cpBodyGetMoment(body)

@@ -81,8 +81,11 @@ def test_hardware_response_matches_the_recorded_robot():
     # At the closest recorded line (about 7 cm) the fit is within 25 % of the robot's reading.
     sim = read_reference("FrontC_readings_simulation.txt")[-1, FRONT_C]
     d = (sim / (16 * SIM_GAIN)) ** (-1 / SIM_EXPONENT)
-    fitted = curve(np.array([d]), np.array([True]))[0]
-    assert fitted == pytest.approx(hw[-1, FRONT_C], rel=0.25)
+    nearest = np.full((1, 8), np.inf)
+    nearest[0, FRONT_C] = d
+    fitted = curve(nearest)[0]
+    assert fitted[FRONT_C] == pytest.approx(hw[-1, FRONT_C], rel=0.25)
+    assert np.delete(fitted, FRONT_C).tolist() == np.delete(curve.floor, FRONT_C).tolist()  # nothing else in range
 
 
 def test_hardware_response_in_the_world_is_integer_and_floored(make_scenario):
