@@ -13,6 +13,7 @@ import argparse
 
 import numpy as np
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.env_util import make_vec_env
 
 from marl_robobo.envs import ForagingEnv
@@ -43,6 +44,7 @@ def main() -> None:
     args = parser.parse_args()
     envs = make_vec_env(ForagingEnv, n_envs=args.envs, seed=args.seed, env_kwargs=ENV)
     model = PPO("MlpPolicy", envs, n_steps=256, batch_size=512, learning_rate=3e-4, ent_coef=0.01, seed=args.seed, verbose=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default logger leaves an empty folder in /tmp
     model.learn(total_timesteps=args.timesteps, progress_bar=False)
     rng = np.random.default_rng(args.seed)
     learned = food_eaten(lambda o: int(model.predict(o, deterministic=True)[0]), args.episodes, 1000)

@@ -17,6 +17,7 @@ import argparse
 import numpy as np
 import supersuit as ss
 from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import set_random_seed
 
 from marl_robobo.envs import predator_prey_v0
@@ -52,6 +53,7 @@ def main() -> None:
     envs.venv.reset(seed=args.seed)
     set_random_seed(args.seed)
     model = PPO("MlpPolicy", envs, n_steps=256, batch_size=512, learning_rate=3e-4, ent_coef=0.01, verbose=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default logger leaves an empty folder in /tmp
     model.learn(total_timesteps=args.timesteps, progress_bar=False)
     rng = np.random.default_rng(args.seed)
     learned = capture_rate(lambda o: int(model.predict(o, deterministic=True)[0]), args.episodes, 1000)
