@@ -17,8 +17,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from marl_robobo.analysis.plots import FIGURES, plot_baselines, plot_figure, save_figure
+from marl_robobo.analysis.plots import BAND, FIGURES, plot_baselines, plot_distribution, plot_figure, plot_refinement, plot_survival, save_figure
+from marl_robobo.analysis.stats import estimates, seeds_phrase
 from marl_robobo.analysis.transfer import plot_transfer
+from marl_robobo.experiments import claims
 from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.experiments.runs import run_dir_name
@@ -37,6 +39,9 @@ PROTOCOLS: dict[str, tuple[str, ...]] = {
 SHOWN: dict[str, str] = {
     "obstacle_avoidance": "obstacle_avoidance_refined", "foraging": "foraging_refined", "predator_prey": "predator_prey_capture",
 }
+
+#: The map each task's GIF shows.
+GIF_SCENARIOS: dict[str, str] = {"obstacle_avoidance": "oa_maze", "foraging": "foraging", "predator_prey": "predator_prey"}
 
 #: Each task's domain-randomized protocol, whose tables the transfer section sets beside SHOWN's.
 RANDOMIZED: dict[str, str] = {
@@ -118,7 +123,7 @@ def reproduce(
         metrics[task].to_csv(out / f"metrics_{task}.csv", index=False)
         pd.concat([evaluations[p] for p in PROTOCOLS[task]]).to_csv(out / f"evaluation_{task}.csv", index=False)
 
-    figures = _draw_figures(out / "figures", metrics, evaluations, tasks, progress)
+    figures = _draw_figures(out / "figures", metrics, evaluations, tasks, progress, runs)
     for task in tasks:
         figures[task].append(save_figure(plot_transfer(transfers[transfers.task == task]), out / "figures" / f"transfer_{task}.png"))
     gifs = _render_agents(out, runs, tasks, gif_steps)
@@ -129,7 +134,7 @@ def _save(fig, path: Path, drawn: list[Path]) -> None:
     drawn.append(save_figure(fig, path))
 
 
-def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[str, list[Path]]:
+def _draw_figures(folder: Path, metrics, evaluations, tasks, progress, runs) -> dict[str, list[Path]]:
     drawn: dict[str, list[Path]] = {t: [] for t in tasks}
     for figure in tqdm(FIGURES, desc="figures", unit="figure", disable=not progress):
         task = figure.protocol
@@ -142,7 +147,7 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
         if figure.by_stage:  # one curve per map already; the variant gets its own figure
             for protocol in protocols:
                 fig = plot_figure(figure, table[table.protocol == protocol])
-                fig.axes[0].set_title(f"{figure.title}\n{protocol}")
+                fig.axes[0].set_title(f"{figure.title}\n{protocol}; {BAND}", fontsize=9)
                 _save(fig, folder / f"{figure.name}_{protocol}.png", drawn[task])
             continue
         _save(plot_figure(figure, own, compare), folder / f"{figure.name}.png", drawn[task])
@@ -160,9 +165,33 @@ def _draw_figures(folder: Path, metrics, evaluations, tasks, progress) -> dict[s
             fig = plot_baselines(ev, metric, ylabel, f"{title} ({protocol})")
             _save(fig, folder / f"baselines_{protocol}.png", drawn[task])
             if task == "obstacle_avoidance":
-                fig = plot_baselines(ev, "crashes", "crashes per episode", f"Greedy evaluation: crashes ({protocol})")
+                fig = plot_baselines(ev, "crashes_per_1000_steps", "contacts per 1000 steps", f"Greedy evaluation: contacts ({protocol})")
                 _save(fig, folder / f"baselines_crashes_{protocol}.png", drawn[task])
+        _draw_distributions(folder, task, evaluations, drawn[task])
+        for protocol in PROTOCOLS[task]:
+            refine = [pd.read_csv(Path(d) / "refine.csv").assign(seed=seed) for seed, d in runs[protocol] if (Path(d) / "refine.csv").exists()]
+            if refine:
+                fig = plot_refinement(pd.concat(refine), f"Refinement of {protocol}")
+                _save(fig, folder / f"refinement_{protocol}.png", drawn[task])
     return drawn
+
+
+def _draw_distributions(folder: Path, task: str, evaluations: dict, drawn: list[Path]) -> None:
+    """Per-episode spreads of the greedy evaluation, where a mean would hide them."""
+    for protocol in PROTOCOLS[task]:
+        ev = evaluations[protocol]
+        budget = int(ev.steps.max())
+        if task == "obstacle_avoidance":
+            fig = plot_distribution(ev.assign(group=ev.policy + "\n" + ev.scenario), "crashes_per_1000_steps",
+                                    "contacts per 1000 steps", f"Contacts per episode ({protocol})", by="group")  # fmt: skip
+            fig.set_size_inches(10, 3.8)
+        elif task == "foraging":
+            fig = plot_distribution(ev.assign(to_all=ev.steps_to_all_food.fillna(budget)), "to_all",
+                                    f"steps to all food ({budget}: not all eaten)", f"Steps to all food ({protocol})")  # fmt: skip
+        else:
+            episodes = ev[ev.role == "predator"].groupby(["policy", "run", "episode"], sort=False, as_index=False).steps_to_first_capture.min()
+            fig = plot_survival(episodes, "steps_to_first_capture", budget, f"Time to capture, greedy episodes ({protocol})")
+        _save(fig, folder / f"distribution_{protocol}.png", drawn)
 
 
 def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
@@ -172,7 +201,7 @@ def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
     from marl_robobo.experiments.runs import SINGLE, load_tables
     from marl_robobo.sim.render import save_video
 
-    shown = {"obstacle_avoidance": "oa_maze", "foraging": "foraging", "predator_prey": "predator_prey"}
+    shown = GIF_SCENARIOS
     gifs = {}
     for task in tasks:
         protocol = load_protocol(SHOWN[task])
@@ -200,51 +229,64 @@ def _measured(task: str, metrics: pd.DataFrame, evaluations: dict) -> list[str]:
     from marl_robobo.experiments.evaluation import avoidance_by_run
 
     lines = []
+    interval = "IQM over runs [95 % bootstrap interval], each run's mean over its episodes first"
     for protocol in PROTOCOLS[task]:
         runs = metrics[metrics.protocol == protocol]
         ev = evaluations[protocol]
-        seeds = runs.seed.nunique()
+        seeds = seeds_phrase(runs.seed.nunique())
+        shape = f"{ev.episode.nunique()} greedy episodes of up to {int(ev.steps.max())} steps per map and run"
         if task == "obstacle_avoidance":
-            summary = ev.groupby(["scenario", "policy"])[["crashes", "coverage"]].mean().unstack("policy")
+            summary = pd.concat({
+                "contacts per 1000 steps": estimates(ev, "crashes_per_1000_steps", ["scenario", "policy"]).unstack("policy"),
+                "coverage (share of free cells)": estimates(ev, "coverage", ["scenario", "policy"]).unstack("policy"),
+            }, axis=1)  # fmt: skip
             summary.columns = [f"{metric}: {policy}" for metric, policy in summary.columns]
-            lines.append(f"**{protocol}** ({seeds} seeds). Greedy evaluation, mean crashes per episode and coverage:\n")
-            lines.append(summary.round(3).to_markdown() + "\n")
+            lines.append(f"**{protocol}** ({seeds}). Greedy evaluation, {shape}; {interval}:\n")
+            lines.append(summary.to_markdown() + "\n")
             by_run = avoidance_by_run(ev)
-            short = {"crashes per 1000 steps": "crashes ", "coverage / random": "cover ", "verdict": ""}
+            short = {"crashes per 1000 steps": "contacts ", "coverage / random": "cover ", "verdict": ""}
             by_run.columns = [short[metric] + name for metric, name in by_run.columns]
             lines.append(
-                "Per run: `crashes` per 1000 steps, and `cover`: coverage as a multiple of the random policy's; "
-                "`safe`: at most 2 crashes per 1000 steps on every map; `explores`: at least 1.5 times "
-                "random's coverage on every map.\n"
+                "Per run: `contacts` per 1000 steps (mean over episodes), and `cover`: mean coverage as a multiple of "
+                "the random policy's; `safe`: at most 2 contacts per 1000 steps on every map; `explores`: at least "
+                "1.5 times random's coverage on every map.\n"
             )
             lines.append(by_run.to_markdown() + "\n")
         elif task == "foraging":
-            done = ev.assign(all_food=ev.steps_to_all_food.notna())  # every item eaten within the episode
-            summary = done.groupby("policy").agg(
-                food=("food_collected", "mean"), all_food_share=("all_food", "mean"),
-                median_steps_to_all_food=("steps_to_all_food", "median"), steps_per_food=("steps_per_food", "median"),
-            )  # fmt: skip
+            budget = int(ev.steps.max())
+            done = ev.assign(all_food=ev.steps_to_all_food.notna().astype(float), to_all=ev.steps_to_all_food.fillna(budget))
+            summary = pd.DataFrame({
+                "food eaten per episode": estimates(done, "food_collected", ["policy"]),
+                "share of episodes eating all": estimates(done, "all_food", ["policy"]),
+                f"steps to all food (an unfinished episode counts {budget})": estimates(done, "to_all", ["policy"], digits=0),
+            })  # fmt: skip
             first, last = runs[runs.epoch == runs.epoch.min()], runs[runs.epoch == runs.epoch.max()]
             lines.append(
-                f"**{protocol}** ({seeds} seeds). Training: food per epoch {first.food_collected.mean():.1f} in the first "
-                f"epoch, {last.food_collected.mean():.1f} in the last. Greedy evaluation:\n"
+                f"**{protocol}** ({seeds}). Training: food eaten per epoch, mean over seeds, {first.food_collected.mean():.1f} "
+                f"in the first epoch and {last.food_collected.mean():.1f} in the last. Greedy evaluation, {shape}; {interval}:\n"
             )
-            lines.append(summary.round(2).to_markdown() + "\n")
+            lines.append(summary.to_markdown() + "\n")
         else:
             predators = runs[runs.role == "predator"]
             first, last = predators[predators.epoch == predators.epoch.min()], predators[predators.epoch == predators.epoch.max()]
-            ev_pred = ev[ev.agent.str.startswith("predator")]
-            captured = ev_pred.groupby("policy").prey_captured.mean()
+            ev_pred = ev[ev.role == "predator"]
+            captured = ev_pred.groupby(["policy", "run", "episode"], as_index=False).prey_captured.max()
+            captured = captured.assign(captured=(captured.prey_captured > 0).astype(float))
+            summary = pd.DataFrame({"capture rate (share of episodes)": estimates(captured, "captured", ["policy"])})
             lines.append(
-                f"**{protocol}** ({seeds} seeds). Training: the predator saw the prey {first.seen_steps.mean():.0f} steps "
-                f"in the first epoch and {last.seen_steps.mean():.0f} in the last. Greedy evaluation, prey captured per "
-                f"episode: " + ", ".join(f"{k} {v:.2f}" for k, v in captured.items()) + ".\n"
+                f"**{protocol}** ({seeds}). Training: the predator saw the prey in {_seen_share(first):.0%} of the first "
+                f"epoch's steps and {_seen_share(last):.0%} of the last's (means over seeds). Greedy evaluation, {shape}; {interval}:\n"
             )
+            lines.append(summary.to_markdown() + "\n")
             if runs[runs.role == "prey"].learning.any():  # the prey learns: co-training
                 curves = runs.pivot_table(index="epoch", columns="role", values="cumulative_reward", aggfunc="mean").round(1)
-                lines.append("Co-training, cumulative reward per epoch of both sides (mean over seeds):\n")
+                lines.append(f"Co-training, cumulative reward per epoch of both sides (mean over {seeds}):\n")
                 lines.append(curves.to_markdown() + "\n")
     return lines
+
+
+def _seen_share(rows: pd.DataFrame) -> float:
+    return float((rows.seen_steps / rows.steps).mean())
 
 
 def _transfer_section(transfers: pd.DataFrame, tasks) -> list[str]:
@@ -279,16 +321,46 @@ def _transfer_section(transfers: pd.DataFrame, tasks) -> list[str]:
     return lines
 
 
+def _verdicts(tasks, metrics, evaluations) -> dict[str, list]:
+    """The paper's claims about each task, checked on its own protocol's runs."""
+    found = {}
+    for task in tasks:
+        paper = PROTOCOLS[task][0]
+        table, ev = metrics[task], evaluations[paper]
+        found[task] = claims.verdicts(task, table[table.protocol == paper], ev)
+    return found
+
+
 def _write_report(out: Path, tasks, metrics, evaluations, runs, figures, gifs, transfers) -> Path:
-    lines = ["# Reproduction report\n", "Made by `marl-robobo reproduce`. Figures are in `figures/`, per-epoch tables in "
-             "`metrics_<task>.csv`, greedy evaluations beside the baselines in `evaluation_<task>.csv`.\n"]  # fmt: skip
+    found = _verdicts(tasks, metrics, evaluations)
+    seeds = {len(r) for r in runs.values()}
+    counted = seeds_phrase(seeds.pop()) if len(seeds) == 1 else "several seeds"
+    lines = [
+        "# Reproduction report\n",
+        f"Made by `marl-robobo reproduce`, {counted} per protocol. Figures are in `figures/`, per-epoch tables in "
+        "`metrics_<task>.csv`, greedy evaluations beside the baselines in `evaluation_<task>.csv`. Summaries over "
+        "seeds are interquartile means (IQM, the mean of the middle half) with 95 % stratified bootstrap intervals "
+        "in brackets.\n",
+        "## Summary: the paper's claims\n",
+        "Each claim of the paper checked on this run's numbers for the paper's own protocol of each task "
+        "(`marl_robobo.experiments.claims` says how each is computed):\n",
+    ]
+    summary = claims.verdict_table([v for task in tasks for v in found[task]])
+    lines.append(summary[["task", "claim", "ours", "verdict"]].rename(columns={"claim": "the paper's result", "ours": "this run"})
+                 .to_markdown(index=False) + "\n")  # fmt: skip
     for task in tasks:
         lines.append(f"\n## {task.replace('_', ' ').capitalize()}\n")
         lines.append(f"**The paper:** {PAPER_CLAIMS[task]}\n")
+        lines.append(f"**Verdicts** (`{PROTOCOLS[task][0]}`):\n")
+        table = claims.verdict_table(found[task])
+        lines.append(table[["claim", "ours", "verdict", "basis"]].rename(columns={"ours": "this run", "basis": "computed as"})
+                     .to_markdown(index=False) + "\n")  # fmt: skip
         lines.append("**This run:**\n")
         lines.extend(_measured(task, metrics[task], evaluations))
         lines.append("Figures: " + ", ".join(f"[{p.stem}](figures/{p.name})" for p in figures[task]) + "\n")
-        lines.append(f"Trained agent: [{gifs[task].name}]({gifs[task].name})\n")
+        seed, _ = runs[SHOWN[task]][0]
+        lines.append(f"Trained agent: [{gifs[task].name}]({gifs[task].name}), the greedy table of `{SHOWN[task]}`, "
+                     f"seed {seed}, on `{GIF_SCENARIOS[task]}`.\n")  # fmt: skip
         for protocol in PROTOCOLS[task]:
             seed, run_dir = runs[protocol][0]
             for path in sorted(Path(run_dir).glob("q_table*.json")):

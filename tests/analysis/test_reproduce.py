@@ -28,10 +28,13 @@ def results(tmp_path_factory):
 def test_every_figure_is_written(results):
     figures = sorted((results / "figures").glob("*.png"))
     names = {p.stem for p in figures}
-    for stem in ("fig2a", "fig2b", "fig2c", "fig3a", "fig3b", "fig3c", "fig3d", "fig3e"):
+    for stem in ("fig2a", "fig2b", "fig2c", "fig3a", "fig3b", "fig3c", "fig3d", "fig3e", "fig3f"):
         assert stem in names
-    for stem in ("fig1a", "fig1b", "fig1c", "fig1d"):
+    for stem in ("fig1a", "fig1b", "fig1c", "fig1d", "fig1e"):
         assert f"{stem}_obstacle_avoidance" in names
+    for protocols in PROTOCOLS.values():
+        assert all(f"distribution_{p}" in names for p in protocols)  # per-episode spreads
+    assert {"refinement_obstacle_avoidance_refined", "refinement_foraging_refined"} <= names
     assert all(p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG" for p in figures)
     assert any(n.startswith("baselines_") for n in names)
 
@@ -57,6 +60,18 @@ def test_transfer_sets_nominal_beside_randomized_tables(results):
     assert "## Sim-to-real transfer" in report and "randomized tables crash at most 2 times" in report
     for task in ("obstacle_avoidance", "foraging", "predator_prey"):
         assert (results / "figures" / f"transfer_{task}.png").stat().st_size > 10_000
+
+
+def test_report_opens_with_the_verdicts(results):
+    report = (results / "report.md").read_text()
+    headings = [line for line in report.splitlines() if line.startswith("## ")]
+    assert headings[0] == "## Summary: the paper's claims"
+    summary = report.split("## Summary: the paper's claims", 1)[1].split("\n## ", 1)[0]
+    assert "| task " in summary and "| verdict " in summary
+    rows = [line for line in summary.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert len(rows) >= 15 and all(any(v in row for v in ("holds", "does not hold", "not comparable")) for row in rows)
+    assert "(1 seeds)" not in report and "2 seeds per protocol" in report
+    assert "the greedy table of `obstacle_avoidance_refined`, seed 0, on `oa_maze`" in report
 
 
 def test_report_names_every_task_with_its_claims_and_tables(results):
