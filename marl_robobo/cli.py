@@ -177,13 +177,14 @@ def _avoidance_verdict(table) -> str:
 
 def _summary(table):
     """Means over episodes (and seeds) per scenario and policy."""
+    by = ["table"] if "table" in table and table["table"].nunique() > 1 else []
     if "agent" in table:
         columns = ["prey_captured", "steps_to_first_capture", "seen_steps", "seen_close_steps", "longest_seen_run", "cumulative_reward"]
-        return table.groupby(["scenario", "policy", "agent"])[columns].mean().round(3)
+        return table.groupby([*by, "scenario", "policy", "agent"])[columns].mean().round(3)
     columns = ["cumulative_reward", "crashes", "contact_steps", "ir_near_max", "bad_decisions", "coverage"]
     if table["food_collected"].sum():
         columns = ["cumulative_reward", "crashes", "food_collected", "steps_to_all_food", "steps_per_food"]
-    return table.groupby(["scenario", "policy"])[columns].mean().round(3)
+    return table.groupby([*by, "scenario", "policy"])[columns].mean().round(3)
 
 
 def _cotraining_curves(metrics):
@@ -197,21 +198,26 @@ def _cotraining_curves(metrics):
 
 @main.command()
 @click.argument("task", type=click.Choice(TASKS))
-@click.option("--table", "table_path", type=click.Path(exists=True, path_type=Path),
-              help="A saved Q-table; for predator-prey, a run directory (every agent's table) or one predator's table.")  # fmt: skip
+@click.option("--table", "table_paths", type=click.Path(exists=True, path_type=Path), multiple=True,
+              help="A saved Q-table or a run folder (predator-prey: every agent's table in it); repeat for several.")  # fmt: skip
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
-@click.option("--scenario", required=True, help="Scenario name or .toml file, trained on or not.")
+@click.option("--scenario", "scenarios", required=True, multiple=True, help="Scenario name or .toml file, trained on or not; repeat for several.")
+@click.option("--protocol", help="Run with this protocol's env options (its [env] table), as its training did: for a baseline, "
+              "the settings its learned tables are compared under.")  # fmt: skip
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: an epoch of the task (1000; predator-prey 500).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
-def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_options, out):
-    """Run the greedy policy of a saved table, or a baseline, for some episodes of TASK.
+def evaluate(task, table_paths, policy, scenarios, protocol, episodes, steps, seed, env_options, out):
+    """Run the greedy policy of saved tables, or a baseline, for some episodes of TASK on each map.
 
-    A learned table runs with the environment options it was trained with; --env-option
-    overrides them (and sets them for a baseline).
+    A learned table runs with the environment options it was trained with; --protocol sets a
+    protocol's options first (a table's own then win), and --env-option overrides both. Every
+    table meets every map with the same episode seeds.
     """
+    import pandas as pd
+
     from marl_robobo.experiments.evaluation import evaluate as run
     from marl_robobo.experiments.evaluation import evaluate_chase
     from marl_robobo.learning import QTableMismatch
@@ -219,15 +225,20 @@ def evaluate(task, table_path, policy, scenario, episodes, steps, seed, env_opti
     if out:
         _check_writable(out.parent)
     steps = steps or (500 if task == "predator_prey" else 1000)
+    base = _protocol_env(task, protocol)
+    frames = []
     try:
-        if task == "predator_prey":
-            tables, options = _driver(task, policy, table_path, env_options)
-            table = evaluate_chase(tables, _load(scenario), episodes, steps, seed, options, policy)
-        else:
-            chosen, options = _driver(task, policy, table_path, env_options)
-            table = run(chosen, task, _load(scenario), episodes, steps, seed, options)
+        for table_path in table_paths or [None]:
+            driver, options = _driver(task, policy, table_path, env_options, base)
+            for scenario in scenarios:
+                if task == "predator_prey":
+                    frame = evaluate_chase(driver, _load(scenario), episodes, steps, seed, options, policy)
+                else:
+                    frame = run(driver, task, _load(scenario), episodes, steps, seed, options)
+                frames.append(frame.assign(table=str(table_path) if table_path else policy))
     except (QTableMismatch, KeyError) as err:
         raise click.UsageError(message_of(err)) from None
+    table = pd.concat(frames, ignore_index=True)
     click.echo("mean over episodes:\n" + _summary(table).to_string())
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -452,21 +463,22 @@ def _check_writable(folder: Path) -> None:
 @click.option("--scenario", required=True)
 @click.option("--steps", type=click.IntRange(1), default=200, show_default=True)
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--protocol", help="Run with this protocol's env options (its [env] table); a table's own then win.")
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment.")
 @click.option("--size", type=click.IntRange(64, 4096), default=360, show_default=True, help="Pixels along the arena's longer side.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/agent.gif"), show_default=True)
-def render(task, table_path, policy, scenario, steps, seed, env_options, size, out):
+def render(task, table_path, policy, scenario, steps, seed, protocol, env_options, size, out):
     """Save a GIF (or MP4) of a policy driving TASK: top-down view and camera frame.
 
     A learned table runs with the environment options it was trained with (its protocol's
     [env] table, saved in the table); --env-option overrides them.
     """
     _check_video(out)
-    driver, options = _driver(task, policy, table_path, env_options)
+    driver, options = _driver(task, policy, table_path, env_options, _protocol_env(task, protocol))
     if task == "predator_prey":
         from marl_robobo.experiments.rendering import render_chase
 
-        frames = render_chase(driver, _load(scenario), steps, seed, size, options, progress=True)
+        frames = render_chase(driver, _load(scenario), steps, seed, size, options, progress=True, policy=policy)
     else:
         from marl_robobo.experiments.rendering import render_episode
 
@@ -474,18 +486,32 @@ def render(task, table_path, policy, scenario, steps, seed, env_options, size, o
     click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
 
 
-def _driver(task: str, policy: str, table_path: Path | None, env_options) -> tuple:
-    """What drives the robots, and the env options to run it with (a learned table's own, then
-    --env-option): predator-prey tables by agent (none for a baseline), or a single-robot policy."""
+def _driver(task: str, policy: str, table_path: Path | None, env_options, base: dict | None = None) -> tuple:
+    """What drives the robots, and the env options to run it with (``base``, a protocol's,
+    then a learned table's own, then --env-option): predator-prey tables by agent (none for a
+    baseline), or a single-robot policy."""
     if table_path is not None and policy != "learned":
         raise click.UsageError(f"--table is for --policy learned; --policy {policy} drives without a table")
     if task == "predator_prey":
-        if policy == "braitenberg":
-            raise click.UsageError("predator-prey has the policies 'learned' and 'random'")
         tables = _chase_tables(table_path) if policy == "learned" else {}
-        return tables, _trained_env(task, tables.values(), env_options)
+        return tables, {**(base or {}), **_trained_env(task, tables.values(), env_options)}
     chosen = _policy(policy, table_path)
-    return chosen, _trained_env(task, [chosen.table] if policy == "learned" else [], env_options)
+    return chosen, {**(base or {}), **_trained_env(task, [chosen.table] if policy == "learned" else [], env_options)}
+
+
+def _protocol_env(task: str, name: str | None) -> dict:
+    """The env options of a protocol of ``task`` (``{}`` without one)."""
+    if name is None:
+        return {}
+    from marl_robobo.experiments.protocols import load_protocol
+
+    try:
+        protocol = load_protocol(name)
+    except (ValueError, KeyError, OSError) as err:
+        raise click.BadParameter(message_of(err), param_hint="--protocol") from None
+    if protocol.task != task:
+        raise click.BadParameter(f"{name} is a protocol of {protocol.task}, not {task}", param_hint="--protocol")
+    return dict(protocol.env)
 
 
 def _chase_tables(path: Path | None) -> dict:

@@ -101,10 +101,12 @@ class PredatorPreyEnv(ParallelEnv):
     prey is captured; the share of the episode gone. ``state_labels`` names the entries.
 
     ## Info
-    Per agent, the same keys at reset and at every step, each a number (so that tensor-based
-    libraries read them): ``state``, ``sees_target``, ``sees_target_close``, ``captures``
-    (prey caught by this predator in the step) and ``reward_<term>`` for each of the agent's
-    reward terms (0 at reset). The readable extras (the state's name, the target blob, the
+    Per agent, the same keys at reset and at every step, each a number or an array of numbers
+    (so that tensor-based libraries read them): ``state``, ``ir`` (the eight readings),
+    ``sees_target``, ``sees_target_close``, the target blob as in the single-robot envs
+    (``blob_x``, ``blob_y``, ``blob_area``, shares of the frame, 0 when none is seen),
+    ``captures`` (prey caught by this predator in the step) and ``reward_<term>`` for each of
+    the agent's reward terms (0 at reset). The readable extras (the state's name, the target blob, the
     reward terms, the randomization's draws) are in ``describe(agent)``.
 
     ## Arguments
@@ -246,8 +248,10 @@ class PredatorPreyEnv(ParallelEnv):
         return observations, infos
 
     def _agent_info(self, agent: str, captures: int) -> dict:
-        state = self._sensed[self.robot_of[agent]][2]
-        info = {"state": int(state), "sees_target": state in SEEN, "sees_target_close": state in SEEN_CLOSE, "captures": captures}
+        readings, blob, state = self._sensed[self.robot_of[agent]]
+        info = {"state": int(state), "ir": readings.astype(np.float64), "sees_target": state in SEEN,
+                "sees_target_close": state in SEEN_CLOSE, "captures": captures, "blob_x": blob.x if blob else 0.0,
+                "blob_y": blob.cy / blob.frame_height if blob else 0.0, "blob_area": blob.area_fraction if blob else 0.0}  # fmt: skip
         info.update({f"reward_{name}": float(value) for name, value in self._terms[agent].items()})
         return info
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 
 def learning_sides(protocol, epoch: int) -> set[str]:
     """The roles whose agents learn in an epoch of a co-training schedule."""
@@ -16,11 +18,15 @@ def learning_sides(protocol, epoch: int) -> set[str]:
 
 
 def run_chase_epoch(
-    env, learners: dict, epsilon: float, seed: int, learning_sides: set[str], random_sides: frozenset[str] = frozenset()
-) -> list[dict]:
+    env, learners: dict, epsilon: float, seed: int, learning_sides: set[str], random_sides: frozenset[str] = frozenset(),
+    drivers: dict | None = None,
+) -> list[dict]:  # fmt: skip
     """Run one episode of the parallel env; the agents of ``learning_sides`` learn with
     ``epsilon``, the others act greedily on frozen tables, or uniformly at random if their
-    role is in ``random_sides`` (a random baseline). Returns one metrics row per agent."""
+    role is in ``random_sides`` (a random baseline), or by a policy of ``drivers`` (agent:
+    a policy with ``act(state, info, rng)``, such as the Braitenberg baseline). Returns one
+    metrics row per agent."""
+    drivers = drivers or {}
     observations, infos = env.reset(seed=seed)
     role = {a: a.split("_")[0] for a in env.possible_agents}
     learns = {a: role[a] in learning_sides for a in env.possible_agents}
@@ -28,7 +34,14 @@ def run_chase_epoch(
     stats = {a: {"cumulative_reward": 0.0, "seen_steps": 0, "seen_close_steps": 0, "longest_seen_run": 0,
                  "captures": 0, "steps_to_first_capture": math.nan, "steps": 0} for a in env.possible_agents}  # fmt: skip
     runs = {a: 0 for a in env.possible_agents}
-    actions = {a: learners[a].act(int(observations[a]), eps[a]) for a in env.agents}
+    rngs = {a: np.random.default_rng([seed, k]) for k, a in enumerate(drivers)}
+
+    def act(agent: str, state: int) -> int:
+        if agent in drivers:
+            return drivers[agent].act(state, infos[agent], rngs[agent])
+        return learners[agent].act(state, eps[agent])
+
+    actions = {a: act(a, int(observations[a])) for a in env.agents}
     step = 0
     while env.agents:
         next_obs, rewards, terminations, truncations, infos = env.step(actions)
@@ -37,7 +50,7 @@ def run_chase_epoch(
         for agent in next_obs:
             learner, s, a = learners[agent], int(observations[agent]), actions[agent]
             s2, done = int(next_obs[agent]), terminations[agent]
-            a2 = learner.act(s2, eps[agent])
+            a2 = act(agent, s2)
             if learns[agent]:
                 learner.update(s, a, rewards[agent], s2, done, a2)
             st, info = stats[agent], infos[agent]

@@ -8,7 +8,7 @@ import pandas as pd
 
 from marl_robobo.envs.predator_prey_v0 import parallel_env
 from marl_robobo.experiments.chase import run_chase_epoch
-from marl_robobo.experiments.policies import BraitenbergPolicy, RandomPolicy, TablePolicy
+from marl_robobo.experiments.policies import BraitenbergPolicy, RandomPolicy, TablePolicy, chase_drivers
 from marl_robobo.experiments.protocols import ENVS
 from marl_robobo.experiments.runs import SINGLE, epoch_seed, load_tables
 from marl_robobo.learning import QLearningAgent, QTable
@@ -37,8 +37,8 @@ def evaluate(
 
 def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = True) -> pd.DataFrame:
     """Greedy evaluation of the tables of finished runs ``[(seed, run_dir), ...]`` on the
-    protocol's evaluation scenarios, beside the baselines (random, and Braitenberg for the
-    single-robot tasks), with the same seeds; one row per episode (and agent), ``run`` naming
+    protocol's evaluation scenarios, beside the baselines (random and Braitenberg), with the
+    same seeds and the protocol's env options; one row per episode (and agent), ``run`` naming
     the training seed."""
     from tqdm import tqdm
 
@@ -49,7 +49,7 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
     for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False, disable=not progress):
         for seed, tables in tables_of.items():
             if protocol.task == "predator_prey":
-                for policy in ("learned", "random"):
+                for policy in ("learned", "random", "braitenberg"):
                     frame = evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy)
                     frames.append(frame.assign(run=seed))
                 continue
@@ -64,9 +64,12 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
 def evaluate_chase(
     tables: dict, scenario, episodes: int, steps: int, seed: int = 0, env_options: dict | None = None, policy: str = "learned"
 ):
-    """Greedy evaluation of predator-prey tables (``policy="learned"``), or of uniformly
-    random predators (``policy="random"``) against the same prey (a learning prey acts on its
-    table if one is given, else at random); one row per episode and agent."""
+    """Greedy evaluation of predator-prey tables (``policy="learned"``), or of baseline
+    predators (``"random"``: uniformly random; ``"braitenberg"``: steering to the prey's blob,
+    away from obstacles) against the same prey (a learning prey acts on its table if one is
+    given, else at random); one row per episode and agent."""
+    if policy not in ("learned", "random", "braitenberg"):
+        raise ValueError(f"expected the policy 'learned', 'random' or 'braitenberg', got {policy!r}")
     env = parallel_env(scenario=scenario, max_cycles=steps, **(env_options or {}))
     learners = {}
     labels = [a.name for a in env.task.actions]
@@ -75,17 +78,20 @@ def evaluate_chase(
         table = tables.get(agent)
         if table is None and policy == "learned":
             raise KeyError(f"no table for agent {agent!r}; tables are given for {sorted(tables)}")
-        if table is None or (policy == "random" and agent.startswith("predator")):
+        if table is None or (policy != "learned" and agent.startswith("predator")):
             table = QTable(task, states, labels)
         table.check_fits(task, states, labels)
         learners[agent] = QLearningAgent(table)
     random_sides = {"predator"} if policy == "random" else set()
     random_sides |= {"prey"} if any(a.startswith("prey") and a not in tables for a in env.possible_agents) else set()
+    drivers = chase_drivers(env, policy)
     rows = []
     for episode in range(episodes):
         for k, learner in enumerate(learners.values()):
             learner.rng = np.random.default_rng(epoch_seed(seed, episode, 10 + k))
-        for row in run_chase_epoch(env, learners, 0.0, epoch_seed(seed, episode, 3), set(), frozenset(random_sides)):
+        for driver in drivers.values():
+            driver.check_chase(env)  # a fresh escape state every episode
+        for row in run_chase_epoch(env, learners, 0.0, epoch_seed(seed, episode, 3), set(), frozenset(random_sides), drivers):
             rows.append({"task": "predator_prey", "scenario": env.scenario.name, "policy": policy, "seed": seed,
                          "episode": episode, **row})  # fmt: skip
     return pd.DataFrame(rows)

@@ -45,8 +45,13 @@ class BraitenbergPolicy:
 
     It reacts from ``reach`` times as far as the task's IR threshold (a reading that much
     lower). Blocked ahead, it reverses along an arc that swings its front away from the
-    stronger side, for up to ``escape_steps`` steps while the front stays blocked. For
-    foraging without a blob in view it arcs left, searching.
+    stronger side (or, with the chase's actions, backs off and then turns away on the spot),
+    for up to ``escape_steps`` steps while the front stays blocked. When its task looks for a
+    target (foraging, the chase) and none is in view, it arcs left, searching.
+
+    The same controller drives a single-robot env (:meth:`check`) and a predator of the
+    chase (:meth:`check_chase`); it reads only what a real robot's controller would, the
+    step's info: the IR readings and the target blob.
     """
 
     name: str = "braitenberg"
@@ -54,10 +59,18 @@ class BraitenbergPolicy:
     reach: float = 0.5
 
     def check(self, env: RoboboTaskEnv) -> None:
-        self.ir = env.task.ir
-        self.actions = [a.name for a in env.task.actions]
-        self.search = env.task.needs_camera
-        self._escape, self._escape_action = 0, "back_left"
+        self._prepare(env.task.ir, [a.name for a in env.task.actions], env.task.needs_camera)
+
+    def check_chase(self, env) -> None:
+        """Drive a predator of a predator-prey parallel env."""
+        self._prepare(env.task.ir, [a.name for a in env.task.actions], True)
+
+    def _prepare(self, ir, actions: list[str], search: bool) -> None:
+        self.ir, self.actions, self.search = ir, actions, search
+        arcs = "back_left" in actions
+        # Swinging the front away from the left: an arc back-left, or a clockwise turn.
+        self._away_from = {"left": "back_left" if arcs else "turn_cw_or_forwards", "right": "back_right" if arcs else "turn_ccw_or_forwards"}
+        self._escape, self._escape_action = 0, self._away_from["left"]
 
     def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
         readings, t = info["ir"], self.ir.threshold * self.reach
@@ -67,10 +80,12 @@ class BraitenbergPolicy:
             x = info["blob_x"]
             name = "up_left" if x < 1 / 3 else "up_right" if x > 2 / 3 else "forwards"
         elif blocked:
-            if not self._escape:  # back_left swings the front right, away from the left
-                self._escape, self._escape_action = self.escape_steps, "back_left" if left > right else "back_right"
+            if not self._escape:
+                self._escape, self._escape_action = self.escape_steps, self._away_from["left" if left > right else "right"]
             self._escape -= 1
-            name = self._escape_action
+            # The chase has no reversing arcs: it backs off straight, then turns on the spot.
+            reversing = "back_left" not in self.actions and self._escape >= self.escape_steps // 2
+            name = "backwards" if reversing else self._escape_action
         elif left > t or right > t:
             name = "up_right" if left > right else "up_left"
         else:
@@ -78,3 +93,14 @@ class BraitenbergPolicy:
         if not blocked:
             self._escape = 0
         return self.actions.index(name)
+
+
+def chase_drivers(env, policy: str) -> dict[str, BraitenbergPolicy]:
+    """The scripted predators of a chase baseline: each predator of ``env`` driven by the
+    Braitenberg controller for ``policy="braitenberg"``, none otherwise."""
+    if policy != "braitenberg":
+        return {}
+    drivers = {agent: BraitenbergPolicy() for agent in env.possible_agents if agent.startswith("predator")}
+    for driver in drivers.values():
+        driver.check_chase(env)
+    return drivers

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from marl_robobo.experiments.policies import chase_drivers
 from marl_robobo.experiments.protocols import ENVS
 
 
@@ -29,10 +30,11 @@ def render_episode(
 
 def render_chase(
     tables: dict, scenario, steps: int, seed: int = 0, size: int = 360, env_options: dict | None = None,
-    progress: bool = False,
+    progress: bool = False, policy: str = "learned",
 ) -> list[np.ndarray]:  # fmt: skip
     """RGB frames of one predator-prey episode: agents with a table act greedily on it, the
-    others uniformly at random."""
+    others uniformly at random; with ``policy="braitenberg"``, the predators follow the
+    Braitenberg baseline."""
     from tqdm import tqdm
 
     from marl_robobo.envs.predator_prey_v0 import parallel_env
@@ -40,15 +42,20 @@ def render_chase(
 
     env = parallel_env(scenario=scenario, max_cycles=steps, render_mode="rgb_array", render_size=size, **(env_options or {}))
     rng = np.random.default_rng(seed)
-    observations, _ = env.reset(seed=seed)
+    drivers = chase_drivers(env, policy)
+    observations, infos = env.reset(seed=seed)
     frames = [env.render()]
     for _ in tqdm(range(steps), desc="render predator_prey", unit="step", leave=False, disable=not progress):
         if not env.agents:
             break
-        actions = {
-            a: greedy_action(tables[a].values[int(observations[a])], rng) if a in tables else int(rng.integers(len(env.task.actions)))
-            for a in env.agents
-        }
-        observations, *_ = env.step(actions)
+        actions = {}
+        for a in env.agents:
+            if a in drivers:
+                actions[a] = drivers[a].act(int(observations[a]), infos[a], rng)
+            elif a in tables:
+                actions[a] = greedy_action(tables[a].values[int(observations[a])], rng)
+            else:
+                actions[a] = int(rng.integers(len(env.task.actions)))
+        observations, _, _, _, infos = env.step(actions)
         frames.append(env.render())
     return frames

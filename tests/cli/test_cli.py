@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import imageio.v3 as iio
+import pandas as pd
 import pytest
 from click.testing import CliRunner
 
@@ -70,12 +71,22 @@ def test_evaluate_a_baseline_on_a_map_never_trained_on():
     assert result.exit_code == 0 and "oa_rooms" in result.output
 
 
-@pytest.mark.parametrize("command", ["evaluate", "render"])
-def test_predator_prey_refuses_the_braitenberg_baseline(command, tmp_path):
-    result = CliRunner().invoke(main, [command, "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey",
-                                       "--steps", "2", *(["--out", str(tmp_path / "x.gif")] if command == "render" else [])])  # fmt: skip
-    assert result.exit_code == 2 and "'learned' and 'random'" in result.output
-    assert not (tmp_path / "x.gif").exists()
+def test_the_chase_has_a_braitenberg_baseline_that_beats_random(tmp_path):
+    from marl_robobo.experiments.evaluation import evaluate_chase
+
+    rates = {}
+    for policy in ("random", "braitenberg"):
+        table = evaluate_chase({}, "predator_prey", 10, 500, 1000, {}, policy)
+        rates[policy] = (table[table.role == "predator"].prey_captured > 0).mean()
+    assert rates["braitenberg"] >= 0.8 and rates["braitenberg"] > rates["random"], rates
+    runner = CliRunner()
+    result = runner.invoke(main, ["evaluate", "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey",
+                                  "--episodes", "1", "--steps", "40"])  # fmt: skip
+    assert result.exit_code == 0 and "braitenberg" in result.output
+    gif = tmp_path / "chase.gif"
+    result = runner.invoke(main, ["render", "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey",
+                                  "--steps", "5", "--size", "96", "--out", str(gif)])  # fmt: skip
+    assert result.exit_code == 0 and gif.stat().st_size > 1000
 
 
 def test_the_readme_python_examples_run():
@@ -147,3 +158,36 @@ def test_train_judges_each_obstacle_avoidance_run(tmp_path):
     per_run = result.output.split("learned table per run (seed):")[1]
     assert per_run.count("oa_maze") == 2  # crashes and coverage on each evaluation map
     assert " of 2 runs crash at most 2 times per 1000 steps on every map" in per_run
+
+
+def test_evaluate_many_tables_on_many_maps_in_one_call(tmp_path):
+    runner = CliRunner()
+    for seed in (0, 1):
+        runner.invoke(main, ["train", "obstacle_avoidance", "--seed", str(seed), "--epochs", "1", "--steps", "5",
+                             "--out", str(tmp_path), "--no-evaluate"])  # fmt: skip
+    out = tmp_path / "ev.csv"
+    result = runner.invoke(main, ["evaluate", "obstacle_avoidance", "--table", str(tmp_path / "obstacle_avoidance__seed0"),
+                                  "--table", str(tmp_path / "obstacle_avoidance__seed1"), "--scenario", "oa_walls",
+                                  "--scenario", "oa_rooms", "--episodes", "1", "--steps", "10", "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    table = pd.read_csv(out)
+    assert table.groupby(["table", "scenario"]).size().to_dict() == {
+        (str(tmp_path / f"obstacle_avoidance__seed{s}"), m): 1 for s in (0, 1) for m in ("oa_rooms", "oa_walls")
+    }
+
+
+def test_a_baseline_runs_under_a_protocols_env_options(tmp_path):
+    runner = CliRunner()
+    common = ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_obstacles", "--episodes", "1",
+              "--steps", "150"]  # fmt: skip
+    tables = {}
+    for name, extra in {"protocol": ["--protocol", "obstacle_avoidance_dr"], "by hand": [
+            "--env-option", "ir_threshold=16", "--env-option", "reverse_speed=30", "--env-option", "ir_priority=stronger",
+            "--env-option", "progress_reward=5", "--env-option", "collision_reward=-20"], "plain": []}.items():  # fmt: skip
+        result = runner.invoke(main, [*common, *extra, "--out", str(tmp_path / f"{name}.csv")])
+        assert result.exit_code == 0, result.output
+        tables[name] = pd.read_csv(tmp_path / f"{name}.csv").drop(columns="table")
+    pd.testing.assert_frame_equal(tables["protocol"], tables["by hand"])
+    assert not tables["protocol"].equals(tables["plain"])
+    result = runner.invoke(main, [*common, "--protocol", "foraging"])
+    assert result.exit_code == 2 and "a protocol of foraging, not obstacle_avoidance" in result.output
