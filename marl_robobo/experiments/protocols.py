@@ -72,6 +72,9 @@ class CoTrainingSpec:
     schedule: Literal["simultaneous", "alternating"] = "simultaneous"
     period: int = field(default=1, metadata={"min": 0, "strict": True})
     first: Literal["predator", "prey"] = "predator"
+    # Every this many epochs, both sides' tables are kept in snapshots/epoch<k>/ (0: none): the
+    # checkpoints that `marl-robobo crossplay` plays against each other.
+    snapshot_every: int = field(default=0, metadata={"min": 0, "strict": False})
 
 
 @dataclass(frozen=True)

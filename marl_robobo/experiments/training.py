@@ -10,6 +10,7 @@ through :mod:`~marl_robobo.experiments.refinement`.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import sys
 from pathlib import Path
@@ -91,20 +92,39 @@ def check_seed(seed) -> int:
     return int(seed)
 
 
-def _commit(run: RunDirectory, completed: int, tables: dict[str, QTable], rows: list[dict], **extra) -> None:
+def _commit(run: RunDirectory, completed: int, tables: dict[str, QTable], rows: list[dict], snapshots: dict | None = None,
+            **extra) -> None:  # fmt: skip
     """Epoch ``completed`` done: one atomic write of the checkpoint, which holds it all, then
-    the tables and metrics as their own files (rewritten from the checkpoint on resume)."""
-    checkpoint = {"completed_epochs": completed, "agents": list(tables), "tables": {n: t.to_dict() for n, t in tables.items()},
-                  "metrics": rows, **extra}  # fmt: skip
+    the tables, metrics and this epoch's snapshot as their own files (rewritten from the
+    checkpoint on resume)."""
+    tables_data = {n: t.to_dict() for n, t in tables.items()}
+    snapshots = snapshots or {}
+    checkpoint = {"completed_epochs": completed, "agents": list(tables), "tables": tables_data, "metrics": rows,
+                  **({"snapshots": snapshots} if snapshots else {}), **extra}  # fmt: skip
     write_json_atomic(run.checkpoint, checkpoint)
-    _write_files(run, tables, rows)
+    _write_files(run, tables, rows, {k: v for k, v in snapshots.items() if k == str(completed)})
 
 
-def _write_files(run: RunDirectory, tables: dict[str, QTable], rows: list[dict]) -> None:
+def _snapshot_due(every: int, completed: int, total: int) -> bool:
+    """Snapshots every ``every`` epochs, and always of the last one."""
+    return bool(every) and (completed % every == 0 or completed == total)
+
+
+def snapshot_dir(run_dir: str | Path, epoch: int) -> Path:
+    """Where a run keeps the tables of both sides after ``epoch`` epochs."""
+    return Path(run_dir) / "snapshots" / f"epoch{epoch:03d}"
+
+
+def _write_files(run: RunDirectory, tables: dict[str, QTable], rows: list[dict], snapshots: dict | None = None) -> None:
     for name, table in tables.items():
         table.save(table_file(run, name))
     if rows:
         write_text_atomic(run.metrics, pd.DataFrame(rows).to_csv(index=False))
+    for epoch, snapshot in (snapshots or {}).items():
+        folder = snapshot_dir(run.path, int(epoch))
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, data in snapshot.items():
+            QTable.from_dict(data, str(run.checkpoint)).save(folder / f"q_table_{name}.json")
 
 
 def _restore(run: RunDirectory, checkpoint: dict) -> tuple[int, list[dict], dict[str, QTable]]:
@@ -116,7 +136,7 @@ def _restore(run: RunDirectory, checkpoint: dict) -> tuple[int, list[dict], dict
         return done, rows, load_tables(run.path)
     tables = {name: QTable.from_dict(data, str(run.checkpoint)) for name, data in checkpoint["tables"].items()}
     rows = list(checkpoint["metrics"])
-    _write_files(run, tables, rows)
+    _write_files(run, tables, rows, checkpoint.get("snapshots", {}))
     return checkpoint["completed_epochs"], rows, tables
 
 
@@ -129,6 +149,7 @@ def _train(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progr
     tables: dict[str, QTable] = {}
     done = 0
     checkpoint = open_run(run, config, resume)
+    snapshots: dict[str, dict] = dict(checkpoint.get("snapshots", {})) if checkpoint else {}
     if checkpoint is not None:
         done, rows, tables = _restore(run, checkpoint)
 
@@ -160,7 +181,10 @@ def _train(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progr
             rows.append({**common, **run_epoch(env, learners[SINGLE], epsilon, epoch_seed(seed, epoch)).row()})
         for name, learner in learners.items():
             learner.table.metadata.update(table_metadata(protocol, seed, epoch + 1, env, name))
-        _commit(run, epoch + 1, {name: learner.table for name, learner in learners.items()}, rows)
+        if _snapshot_due(protocol.cotraining.snapshot_every, epoch + 1, len(epochs)):
+            # A deep copy: the tables' metadata dicts go on changing with the training.
+            snapshots[str(epoch + 1)] = copy.deepcopy({name: learner.table.to_dict() for name, learner in learners.items()})
+        _commit(run, epoch + 1, {name: learner.table for name, learner in learners.items()}, rows, snapshots)
         bar.update(stage.steps)
     bar.close()
     return pd.DataFrame(rows)

@@ -38,6 +38,7 @@ def snapshot(folder) -> dict:
     """Everything a finished run leaves that a user reads: metrics, tables, refinement scores."""
     tables = {name: (t.values.tobytes(), json.dumps(t.metadata, sort_keys=True)) for name, t in load_tables(folder).items()}
     files = {p.name: p.read_text() for p in (folder / "metrics.csv", folder / "refine.csv") if p.exists()}
+    files |= {str(p.relative_to(folder)): p.read_text() for p in sorted(folder.glob("snapshots/*/*.json"))}  # co-training's
     return {"tables": tables, "files": files}
 
 
@@ -48,7 +49,7 @@ def refined_tiny():
 
 PROTOCOLS = {
     "single robot": lambda: load_protocol("foraging").scaled(epochs=3, steps=25),
-    "co-training, two tables": lambda: load_protocol("predator_prey_cotrain").scaled(epochs=3, steps=15),
+    "co-training, two tables": lambda: load_protocol("predator_prey_cotrain").scaled(epochs=3, steps=15),  # snapshots too
     "refined": refined_tiny,
 }
 
@@ -60,6 +61,8 @@ def test_a_kill_at_every_write_resumes_to_the_uninterrupted_result(tmp_path, mon
         writes = killing_at(m, -1)
         whole = train(protocol, seed=4, out_dir=tmp_path / "whole", progress=False)
     expected, n_writes = snapshot(tmp_path / "whole"), writes[0]
+    if protocol.cotraining.snapshot_every:
+        assert {"snapshots/epoch002/q_table_prey_0.json", "snapshots/epoch003/q_table_predator_0.json"} <= set(expected["files"])
     assert n_writes >= 3 * protocol.total_epochs
     resumed_identically = 0
     for k in range(n_writes):
