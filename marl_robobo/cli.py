@@ -248,6 +248,44 @@ def evaluate(task, table_paths, policy, scenarios, protocol, episodes, steps, se
 
 @main.command()
 @click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Greedy episodes per pairing.")
+@click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: the protocol's evaluation steps.")
+@click.option("--seed", type=click.IntRange(0), default=2000, show_default=True, help="Episode seeds, the same in every pairing.")
+@click.option("--workers", type=click.IntRange(1), help="Processes to play in. Default: one per core.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("crossplay"), show_default=True)
+def crossplay(runs, episodes, steps, seed, workers, out):
+    """Play co-training's predators and prey against each other and fixed opponents.
+
+    Every RUN is a finished co-training run (`marl-robobo train predator_prey_cotrain`, or
+    `predator_prey_alternating`) with snapshots of both tables. Each run's predator of every
+    snapshot meets its prey of every snapshot; its final predator meets the scripted prey and
+    a random one; its final prey meets a random and a Braitenberg predator; and every run's
+    final predator meets every other run's final prey. Writes OUT/crossplay.csv (one row per
+    episode), OUT/strengths.csv, the heat maps and the arms race as figures, and
+    OUT/crossplay.md: which schedule gives the stronger predator and the stronger prey.
+    """
+    from marl_robobo.analysis.crossplay import plot_arms_race, plot_fixed_opponents, plot_grids
+    from marl_robobo.analysis.plots import save_figure
+    from marl_robobo.experiments.crossplay import crossplay as play
+    from marl_robobo.experiments.crossplay import strengths, write_report
+
+    _check_writable(out)
+    try:
+        table = play(list(runs), episodes, steps, seed, workers)
+    except (FileNotFoundError, ValueError) as err:
+        raise click.UsageError(message_of(err)) from None
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "crossplay.csv", index=False)
+    strengths(table).to_csv(out / "strengths.csv", index=False)
+    figures = [save_figure(plot_grids(table), out / "crossplay_grids.png"), save_figure(plot_arms_race(table), out / "arms_race.png"),
+               save_figure(plot_fixed_opponents(table), out / "fixed_opponents.png")]  # fmt: skip
+    report = write_report(table, out, figures)
+    click.echo(report.read_text().split("## Per run", 1)[0].rstrip())
+    click.echo(f"wrote {out / 'crossplay.csv'}, {out / 'strengths.csv'}, {report} and {len(figures)} figures")
+
+
+@main.command()
+@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--profile", "profiles", multiple=True, help="Reality profile (name or .toml); repeat for several. "
               "Default: robobo_hardware and stress.")  # fmt: skip
 @click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Episodes per map and profile.")

@@ -84,6 +84,24 @@ def bootstrap(values, strata=None, statistic=iqm, resamples: int = RESAMPLES, le
     return Estimate(point, float(low), float(high), int(values.size), name)
 
 
+def bootstrap_difference(a, b, statistic=iqm, resamples: int = RESAMPLES, level: float = LEVEL, seed: int = 0) -> Estimate:
+    """``statistic(a) - statistic(b)`` of two independent groups (two schedules' runs, say),
+    with a percentile bootstrap interval from resampling each group on its own."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.size == 0 or b.size == 0:
+        raise ValueError("expected scores in both groups")
+    point = float(statistic(a) - statistic(b))
+    if a.size == 1 and b.size == 1:
+        return Estimate(point, point, point, 1, f"{statistic.__name__} difference")
+    rng = np.random.default_rng(seed)
+    draws = [values[rng.integers(0, values.size, size=(resamples, values.size))] for values in (a, b)]
+    stats = (trim_mean(draws[0], 0.25, axis=1) - trim_mean(draws[1], 0.25, axis=1)) if statistic is iqm else (
+        np.array([statistic(x) - statistic(y) for x, y in zip(*draws)]))  # fmt: skip
+    tail = (1.0 - level) / 2.0
+    low, high = np.quantile(stats, [tail, 1.0 - tail])
+    return Estimate(point, float(low), float(high), int(min(a.size, b.size)), f"{statistic.__name__} difference")
+
+
 def estimates(table, metric: str, by: list[str], unit: str = "run", strata: str | None = None, digits: int = 2) -> pd.Series:
     """``metric`` summarised per group of ``by``: each ``unit`` (a run, a seed) averaged first,
     then the IQM over units with its interval, as text; ``strata`` names a column the

@@ -76,7 +76,7 @@ def evaluate_chase(
     for agent in env.possible_agents:
         task, states = env.agent_table_labels(agent)
         table = tables.get(agent)
-        if table is None and policy == "learned":
+        if table is None and policy == "learned" and agent.startswith("predator"):
             raise KeyError(f"no table for agent {agent!r}; tables are given for {sorted(tables)}")
         if table is None or (policy != "learned" and agent.startswith("predator")):
             table = QTable(task, states, labels)

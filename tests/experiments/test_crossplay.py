@@ -1,0 +1,82 @@
+"""Cross-play of co-training snapshots: the pairings, their determinism, a fair pool for every
+side, the verdict on the schedules, and the command."""
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from marl_robobo.cli import main
+from marl_robobo.experiments.crossplay import SCRIPTED_PREY, crossplay, strength_verdict, strengths
+from marl_robobo.experiments.protocols import load_protocol
+from marl_robobo.experiments.training import train
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cotraining")
+    paths = []
+    for name in ("predator_prey_cotrain", "predator_prey_alternating"):
+        for seed in (0, 1):
+            path = folder / f"{name}__seed{seed}"
+            train(load_protocol(name).scaled(epochs=4, steps=30), seed, path, progress=False)
+            paths.append(str(path))
+    return paths
+
+
+def test_every_pairing_is_played(runs):
+    table = crossplay(runs, episodes=2, steps=40, workers=1, progress=False)
+    pairings = table.groupby(["run", "kind"]).apply(lambda t: t.groupby(["predator", "prey", "opponent_run"]).ngroups,
+                                                    include_groups=False)  # fmt: skip
+    for run in runs:
+        assert pairings[run, "within"] == 2 * 2  # snapshots after epochs 2 and 4, each side against each
+        assert pairings[run, "fixed prey"] == len(SCRIPTED_PREY) + 1  # the scripts and a random prey
+        assert pairings[run, "fixed predator"] == 2  # random and Braitenberg
+        assert pairings[run, "across"] == len(runs) - 1
+    assert (table.groupby(["run", "kind", "predator", "prey", "opponent_run"]).size() == 2).all()
+    assert set(table.captured) <= {0.0, 1.0} and table[table.captured == 1].time_to_capture.notna().all()
+    assert set(table.schedule) == {"simultaneous", "alternating"}
+
+
+def test_the_same_seed_plays_the_same_episodes(runs):
+    a = crossplay(runs[:2], episodes=2, steps=40, seed=7, workers=1, progress=False)
+    b = crossplay(runs[:2], episodes=2, steps=40, seed=7, workers=2, progress=False)
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_every_side_is_judged_on_the_same_pool(runs):
+    strength = strengths(crossplay(runs, episodes=2, steps=40, workers=1, progress=False))
+    assert strength.predator_episodes.nunique() == 1 and strength.prey_episodes.nunique() == 1
+    assert strength.predator_episodes.iloc[0] == 2 * (len(SCRIPTED_PREY) + 1 + len(runs))
+    assert strength.prey_episodes.iloc[0] == 2 * (2 + len(runs))
+
+
+def test_the_verdict_names_a_schedule_only_when_the_interval_excludes_zero():
+    def table(simultaneous, alternating):
+        rows = [{"run": f"s{i}", "protocol": "c", "schedule": "simultaneous", "seed": i, "predator_capture_rate": v,
+                 "prey_escape_rate": 0.5} for i, v in enumerate(simultaneous)]  # fmt: skip
+        rows += [{"run": f"a{i}", "protocol": "a", "schedule": "alternating", "seed": i, "predator_capture_rate": v,
+                  "prey_escape_rate": 0.5} for i, v in enumerate(alternating)]  # fmt: skip
+        return pd.DataFrame(rows)
+
+    clear = {v["side"]: v["verdict"] for v in strength_verdict(table([0.9, 0.95, 0.92, 0.97], [0.3, 0.35, 0.32, 0.4]))}
+    assert clear["predator"] == "simultaneous gives the stronger predator"
+    assert clear["prey"].startswith("no clear difference")
+    mixed = {v["side"]: v["verdict"] for v in strength_verdict(table([0.9, 0.2, 0.6, 0.4], [0.3, 0.8, 0.5, 0.6]))}
+    assert mixed["predator"].startswith("no clear difference")
+
+
+def test_the_command_writes_its_report_and_refuses_what_is_not_cotraining(runs, tmp_path):
+    out = tmp_path / "cp"
+    result = CliRunner().invoke(main, ["crossplay", *runs, "--episodes", "1", "--steps", "30", "--workers", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert {p.name for p in out.iterdir()} == {"crossplay.csv", "strengths.csv", "crossplay.md", "crossplay_grids.png",
+                                                "arms_race.png", "fixed_opponents.png"}  # fmt: skip
+    report = (out / "crossplay.md").read_text()
+    assert "## Which schedule gives the stronger side" in report
+    assert "gives the stronger" in report or "no clear difference" in report
+    chase = tmp_path / "chase"
+    train(load_protocol("predator_prey").scaled(epochs=1, steps=10), 0, chase, progress=False)
+    result = CliRunner().invoke(main, ["crossplay", str(chase), "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "its prey does not learn" in result.output
+    result = CliRunner().invoke(main, ["crossplay", str(tmp_path), "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "not a run folder" in result.output
