@@ -516,12 +516,24 @@ def render(task, table_path, policy, scenario, steps, seed, protocol, env_option
     if task == "predator_prey":
         from marl_robobo.experiments.rendering import render_chase
 
-        frames = render_chase(driver, _load(scenario), steps, seed, size, options, progress=True, policy=policy)
+        tables = list(driver.values())
+        frames = render_chase(driver, _load(scenario), steps, seed, size, options, progress=True, policy=policy,
+                              label=_driven_by(policy, tables))  # fmt: skip
     else:
         from marl_robobo.experiments.rendering import render_episode
 
-        frames = render_episode(driver, task, _load(scenario), steps, seed, size, options, progress=True)
+        tables = [driver.table] if policy == "learned" else []
+        frames = render_episode(driver, task, _load(scenario), steps, seed, size, options, progress=True,
+                                label=_driven_by(policy, tables))  # fmt: skip
     click.echo(f"wrote {save_video(frames, out, 5)} ({len(frames)} frames)")
+
+
+def _driven_by(policy: str, tables: list) -> str:
+    """A video's caption of what drives it: the tables' protocol and seed, or the baseline."""
+    if policy != "learned" or not tables:
+        return f"{policy} policy"
+    meta = tables[0].metadata
+    return f"{meta.get('protocol', 'a table')}, seed {meta.get('seed', '?')}"
 
 
 def _driver(task: str, policy: str, table_path: Path | None, env_options, base: dict | None = None) -> tuple:

@@ -207,10 +207,11 @@ def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
         protocol = load_protocol(SHOWN[task])
         seed, run_dir = runs[protocol.name][0]
         tables = load_tables(run_dir)
+        label = f"{protocol.name}, seed {seed}"
         if task == "predator_prey":
-            frames = render_chase(tables, shown[task], steps, seed, 240, protocol.env)
+            frames = render_chase(tables, shown[task], steps, seed, 240, protocol.env, label=label)
         else:
-            frames = render_episode(TablePolicy(tables[SINGLE]), task, shown[task], steps, seed, 240, protocol.env)
+            frames = render_episode(TablePolicy(tables[SINGLE]), task, shown[task], steps, seed, 240, protocol.env, label=label)
         gifs[task] = save_video(frames, out / f"agent_{task}.gif", 5)
     return gifs
 

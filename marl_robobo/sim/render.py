@@ -20,10 +20,9 @@ _RAY_FAR = np.array([90, 200, 90])  # BGR of an IR ray that reads nothing
 _RAY_NEAR = np.array([40, 40, 230])  # BGR of an IR ray touching something
 
 
-def top_down(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
-    """A top-down BGR image of the arena, ``size`` pixels along its longer side."""
-    sc = world.scenario
-    arena = sc.arena
+def _layout(world: World, size: int):
+    """The top-down view's pixel size, scale (px per m), margin and world-to-pixel map."""
+    arena = world.scenario.arena
     scale = size / max(arena.width, arena.length)  # px per m
     margin = max(2, int(round(arena.wall_thickness * scale)))
     width_px = int(round(arena.width * scale)) + 2 * margin
@@ -33,6 +32,14 @@ def top_down(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
         pts = np.asarray(points, float).reshape(-1, 2)
         return np.column_stack((margin + pts[:, 0] * scale, height_px - margin - pts[:, 1] * scale)).round().astype(np.int32)
 
+    return width_px, height_px, scale, margin, px
+
+
+def top_down(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
+    """A top-down BGR image of the arena, ``size`` pixels along its longer side."""
+    sc = world.scenario
+    arena = sc.arena
+    width_px, height_px, scale, margin, px = _layout(world, size)
     img = np.empty((height_px, width_px, 3), np.uint8)
     img[:] = COLOURS[arena.wall_colour]
     img[margin : height_px - margin, margin : width_px - margin] = _FLOOR_BGR
@@ -83,6 +90,49 @@ def compose(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
         panel[i * panel_h + 2 : (i + 1) * panel_h - 2, 2 : panel_w - 2] = scaled
         cv2.putText(panel, world.robots[i].name, (6, i * panel_h + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return cv2.cvtColor(np.hstack((view, panel)), cv2.COLOR_BGR2RGB)
+
+
+def mark(frame: np.ndarray, world: World, size: int, x: float, y: float, colour, radius: float = 0.09) -> None:
+    """Ring a world point (m) on an RGB frame of :func:`compose` (drawn in place)."""
+    _, _, scale, _, px = _layout(world, size)
+    centre = tuple(int(v) for v in px([x, y])[0])
+    cv2.circle(frame, centre, max(4, int(round(radius * scale))), tuple(int(c) for c in colour), 2, lineType=cv2.LINE_AA)
+
+
+def caption(frame: np.ndarray, lines: list[str], legend: list[tuple[tuple[int, int, int], str]]) -> np.ndarray:
+    """An RGB frame with a band beneath it: ``lines`` of text, then a legend of colour swatches
+    (RGB) and their meanings, wrapped to the frame's width."""
+    width, line_h, scale, font = frame.shape[1], 15, 0.4, cv2.FONT_HERSHEY_SIMPLEX
+    rows: list[list[tuple[int, tuple, str]]] = [[]]
+    x = 6
+    for colour, label in legend:
+        (w, _), _ = cv2.getTextSize(label, font, scale, 1)
+        if x + 14 + w > width and rows[-1]:
+            rows.append([])
+            x = 6
+        rows[-1].append((x, colour, label))
+        x += 22 + w
+    band = np.full((line_h * (len(lines) + len(rows)) + 8, width, 3), 250, np.uint8)
+    for k, text in enumerate(lines):
+        cv2.putText(band, text, (6, line_h * (k + 1)), font, scale, (20, 20, 20), 1, cv2.LINE_AA)
+    for r, row in enumerate(rows):
+        y = line_h * (len(lines) + r + 1)
+        for x, colour, label in row:
+            cv2.rectangle(band, (x, y - 9), (x + 9, y), tuple(int(c) for c in colour), -1)
+            cv2.rectangle(band, (x, y - 9), (x + 9, y), (90, 90, 90), 1)
+            cv2.putText(band, label, (x + 12, y), font, scale, (20, 20, 20), 1, cv2.LINE_AA)
+    return np.vstack((frame, band))
+
+
+def legend_of(world: World) -> list[tuple[tuple[int, int, int], str]]:
+    """Swatches (RGB) for what a frame shows: each robot's colour and role, food, IR rays, the heading."""
+    def rgb(bgr):
+        return tuple(int(c) for c in bgr[::-1])
+
+    items = [(rgb(COLOURS[r.colour]), r.name if r.role == "agent" else f"{r.role} {r.name.split('_')[-1]}") for r in world.robots]
+    if world.scenario.food.count:
+        items.append((rgb(COLOURS[world.scenario.food.colour]), "food"))
+    return [*items, (rgb(_RAY_FAR), "IR ray: free"), (rgb(_RAY_NEAR), "IR ray: near"), ((255, 255, 255), "arrow: heading")]
 
 
 def save_video(frames: list[np.ndarray], path: str | Path, fps: float = 10.0) -> Path:
