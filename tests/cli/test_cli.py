@@ -106,7 +106,7 @@ def test_the_readme_python_examples_run():
 TINY = {"train": ["--epochs", "1", "--steps", "10", "--no-evaluate"], "evaluate": ["--episodes", "1", "--steps", "10"],
         "render": ["--steps", "3", "--size", "120"], "rollout": ["--size", "120"], "scenarios": [],
         "sweep": ["--epochs", "1", "--steps", "10", "--episodes", "1", "--evaluate", "oa_walls"],
-        "transfer": ["--episodes", "1", "--steps", "10"]}  # fmt: skip
+        "transfer": ["--episodes", "1", "--steps", "10"], "crossplay": ["--episodes", "1", "--steps", "10", "--workers", "1"]}  # fmt: skip
 
 
 def test_the_readme_cli_block_runs_in_order(tmp_path, monkeypatch):
