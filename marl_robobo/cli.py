@@ -246,6 +246,52 @@ def evaluate(task, table_paths, policy, scenarios, protocol, episodes, steps, se
         click.echo(f"wrote {out}")
 
 
+@main.command("render-map")
+@click.argument("scenario")
+@click.option("--maps", type=click.IntRange(1, 64), default=6, show_default=True, help="How many maps to draw.")
+@click.option("--held-out", is_flag=True, help="Draw the held-out maps (seeds from 1,000,000), which training never meets.")
+@click.option("--first", type=click.IntRange(0), help="The first map seed. Default: the scenario's seed_start (or the held-out start).")
+@click.option("--size", type=click.IntRange(64, 1024), default=240, show_default=True, help="Pixels along each map's longer side.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("maps.png"), show_default=True)
+def render_map(scenario, maps, held_out, first, size, out):
+    """Draw some maps of a procedural SCENARIO (one with a [generator] table) side by side.
+
+    Each map is the one its seed gives, as every reset that draws that seed builds it; the
+    label under each names the seed and says whether it keeps the generator's guarantees
+    (reachable floor, gaps of at least min_gap).
+    """
+    import cv2
+    import numpy as np
+
+    from marl_robobo.sim import World
+    from marl_robobo.sim.mapgen import HELD_OUT_START, fixed_map, map_problems
+    from marl_robobo.sim.render import top_down
+
+    template = _load(scenario)
+    if template.generator is None:
+        raise click.BadParameter(f"{template.name} has no [generator] table: it is one fixed map", param_hint="SCENARIO")
+    if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise click.BadParameter(f"an image file ends in .png or .jpg, got {out.name}", param_hint="--out")
+    _check_writable(out.parent)
+    start = first if first is not None else HELD_OUT_START if held_out else template.generator.seed_start
+    tiles = []
+    for seed in range(start, start + maps):
+        world = World(fixed_map(template, seed), seed=seed)
+        world.reset()
+        tile = top_down(world, size, show_ir=False)
+        ok = not map_problems(world.scenario, template.generator.min_gap)
+        band = np.full((22, tile.shape[1], 3), 250, np.uint8)
+        cv2.putText(band, f"map {seed}" + ("" if ok else " (breaks its guarantees)"), (4, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (20, 20, 20) if ok else (0, 0, 200), 1, cv2.LINE_AA)  # fmt: skip
+        tiles.append(np.vstack((tile, band)))
+    columns = min(3, len(tiles))
+    blank = np.full_like(tiles[0], 255)
+    rows = [np.hstack(tiles[i : i + columns] + [blank] * (columns - len(tiles[i : i + columns]))) for i in range(0, len(tiles), columns)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out), np.vstack(rows))
+    click.echo(f"wrote {out} ({maps} maps of {template.name}, seeds {start}..{start + maps - 1})")
+
+
 @main.command()
 @click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Greedy episodes per pairing.")

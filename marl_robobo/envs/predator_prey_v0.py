@@ -266,7 +266,7 @@ class PredatorPreyEnv(ParallelEnv):
         robot = self.robot_of[agent]
         _, blob, state = self._sensed[robot]
         return {"state_name": self._names_of[robot][state], "blob": blob, "reward_terms": dict(self._terms.get(agent, {})),
-                "reality": dict(self.drawn_reality)}  # fmt: skip
+                "reality": dict(self.drawn_reality), "map": self.world.scenario.name}  # fmt: skip
 
     def state(self) -> np.ndarray:
         """The world as one vector (see the class docstring's State section and ``state_labels``)."""

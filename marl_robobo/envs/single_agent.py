@@ -103,7 +103,7 @@ class RoboboTaskEnv(gym.Env):
         if self._state is None:
             raise ResetNeeded("call reset() before describe()")
         return {"state_name": self.task.states[self._state], "blob": self._blob, "reward_terms": dict(self._terms),
-                "reality": dict(self.drawn_reality)}  # fmt: skip
+                "reality": dict(self.drawn_reality), "map": self.world.scenario.name}  # fmt: skip
 
     # ------------------------------------------------------------------ API
 
@@ -111,6 +111,8 @@ class RoboboTaskEnv(gym.Env):
         super().reset(seed=seed)
         self.task, drawn = draw_reality(self.world, self.task, self.reality, self.reality_ranges, self.np_random)
         self.world.reset(rng=self.np_random)
+        if self.scenario.generator is not None:  # a fresh procedural map: its own free cells
+            self.coverage = Coverage(self.world.scenario)
         self._memory = {}
         self._steps = 0
         self._touching = False

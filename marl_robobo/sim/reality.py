@@ -40,29 +40,22 @@ import numpy as np
 from numba import njit
 
 from marl_robobo.sim.geometry import IR_NAMES
-from marl_robobo.sim.scenario import Scenario, ScenarioError, builtin_dir, parse_record, read_text_file, read_toml
-
-
-def _bounded(default, low: float, high: float | None = None, strict: bool = False):
-    metadata = {"min": low, "strict": strict}
-    if high is not None:
-        metadata["max"] = high
-    return field(default=default, metadata=metadata)
+from marl_robobo.sim.scenario import Scenario, ScenarioError, bounded_field, builtin_dir, parse_record, read_text_file, read_toml
 
 
 @dataclass(frozen=True)
 class ActuationReality:
     """How wheel commands become motion on the robot."""
 
-    left_gain: float = _bounded(1.0, 0.0, 2.0)  # multiplier on the left wheel's speed
-    right_gain: float = _bounded(1.0, 0.0, 2.0)  # multiplier on the right wheel's speed
-    dead_zone: float = _bounded(0.0, 0.0, 100.0)  # command units: a wheel does not turn below this
-    saturation: float = _bounded(100.0, 0.0, 100.0, strict=True)  # command units: commands clip to +-this
-    force_std: float = _bounded(0.0, 0.0, 10.0)  # N, random push on the body per substep and axis (the wheels slip)
-    torque_std: float = _bounded(0.0, 0.0, 1.0)  # N m, random twist of the body per substep
-    latency: float = _bounded(0.0, 0.0, 1.0)  # s a new command takes effect late (in whole substeps)
-    period_jitter: float = _bounded(0.0, 0.0, 1.0)  # s: a control step lasts up to this longer or shorter
-    blocking_early: float = _bounded(0.0, 0.0, 1.0)  # s a blocking move ends early, its step that much shorter
+    left_gain: float = bounded_field(1.0, 0.0, 2.0)  # multiplier on the left wheel's speed
+    right_gain: float = bounded_field(1.0, 0.0, 2.0)  # multiplier on the right wheel's speed
+    dead_zone: float = bounded_field(0.0, 0.0, 100.0)  # command units: a wheel does not turn below this
+    saturation: float = bounded_field(100.0, 0.0, 100.0, strict=True)  # command units: commands clip to +-this
+    force_std: float = bounded_field(0.0, 0.0, 10.0)  # N, random push on the body per substep and axis (the wheels slip)
+    torque_std: float = bounded_field(0.0, 0.0, 1.0)  # N m, random twist of the body per substep
+    latency: float = bounded_field(0.0, 0.0, 1.0)  # s a new command takes effect late (in whole substeps)
+    period_jitter: float = bounded_field(0.0, 0.0, 1.0)  # s: a control step lasts up to this longer or shorter
+    blocking_early: float = bounded_field(0.0, 0.0, 1.0)  # s a blocking move ends early, its step that much shorter
 
 
 @dataclass(frozen=True)
@@ -70,18 +63,18 @@ class IRReality:
     """How the eight IR readings reach the controller."""
 
     response: Literal["scenario", "simulation", "hardware"] = "scenario"  # the curve; "scenario" keeps its own
-    gain: float = _bounded(1.0, 0.0, 10.0)  # multiplier on every reading
-    gain_spread: float = _bounded(0.0, 0.0, 1.0)  # relative std of each sensor's gain, drawn per episode
-    offset: float = _bounded(0.0, -1000.0, 1000.0)  # reading units added to every reading
-    offset_spread: float = _bounded(0.0, 0.0, 1000.0)  # reading units, std of each sensor's offset per episode
-    noise_near: float = _bounded(0.0, 0.0, 1.0)  # relative noise std of a reading at contact
-    noise_far: float = _bounded(0.0, 0.0, 1.0)  # relative noise std at the range limit (and with nothing in range)
-    noise_abs: float = _bounded(0.0, 0.0, 1000.0)  # reading units, std of noise added to every reading
-    band: float = _bounded(0.0, 0.0, 1000.0)  # reading units: a reading is updated only when it moves by more
-    status_period: float = _bounded(0.0, 0.0, 10.0)  # s between IR statuses; 0: a fresh one every control step
+    gain: float = bounded_field(1.0, 0.0, 10.0)  # multiplier on every reading
+    gain_spread: float = bounded_field(0.0, 0.0, 1.0)  # relative std of each sensor's gain, drawn per episode
+    offset: float = bounded_field(0.0, -1000.0, 1000.0)  # reading units added to every reading
+    offset_spread: float = bounded_field(0.0, 0.0, 1000.0)  # reading units, std of each sensor's offset per episode
+    noise_near: float = bounded_field(0.0, 0.0, 1.0)  # relative noise std of a reading at contact
+    noise_far: float = bounded_field(0.0, 0.0, 1.0)  # relative noise std at the range limit (and with nothing in range)
+    noise_abs: float = bounded_field(0.0, 0.0, 1000.0)  # reading units, std of noise added to every reading
+    band: float = bounded_field(0.0, 0.0, 1000.0)  # reading units: a reading is updated only when it moves by more
+    status_period: float = bounded_field(0.0, 0.0, 10.0)  # s between IR statuses; 0: a fresh one every control step
     dead: tuple[str, ...] = ()  # sensors that always read 0
     stuck: tuple[str, ...] = ()  # sensors that hold their first reading of the episode
-    dead_probability: float = _bounded(0.0, 0.0, 1.0)  # chance per sensor and episode that it is dead
+    dead_probability: float = bounded_field(0.0, 0.0, 1.0)  # chance per sensor and episode that it is dead
     integer: bool = False  # readings are reported as integers, as the robot does
 
 
@@ -89,15 +82,15 @@ class IRReality:
 class CameraReality:
     """How the phone's frames reach the controller."""
 
-    hue_shift: float = _bounded(0.0, -90.0, 90.0)  # OpenCV hue units (2 degrees each), added modulo 180
-    saturation_gain: float = _bounded(1.0, 0.0, 10.0)  # multiplier on HSV saturation
-    exposure_gain: float = _bounded(1.0, 0.0, 10.0)  # multiplier on HSV value (brightness)
-    blur: float = _bounded(0.0, 0.0, 20.0)  # px, Gaussian blur sigma
-    pixel_noise: float = _bounded(0.0, 0.0, 255.0)  # std of Gaussian noise per pixel and channel, 0..255 scale
-    jpeg_quality: int = _bounded(0, 0, 100)  # 1..100: the frame goes through JPEG at this quality; 0: not
-    frame_delay: int = _bounded(0, 0, 50)  # control steps the delivered frame is old
-    drop_probability: float = _bounded(0.0, 0.0, 1.0)  # chance a frame is lost and the last one repeated
-    tilt_offset_deg: float = _bounded(0.0, -45.0, 45.0)  # degrees added to the camera's tilt
+    hue_shift: float = bounded_field(0.0, -90.0, 90.0)  # OpenCV hue units (2 degrees each), added modulo 180
+    saturation_gain: float = bounded_field(1.0, 0.0, 10.0)  # multiplier on HSV saturation
+    exposure_gain: float = bounded_field(1.0, 0.0, 10.0)  # multiplier on HSV value (brightness)
+    blur: float = bounded_field(0.0, 0.0, 20.0)  # px, Gaussian blur sigma
+    pixel_noise: float = bounded_field(0.0, 0.0, 255.0)  # std of Gaussian noise per pixel and channel, 0..255 scale
+    jpeg_quality: int = bounded_field(0, 0, 100)  # 1..100: the frame goes through JPEG at this quality; 0: not
+    frame_delay: int = bounded_field(0, 0, 50)  # control steps the delivered frame is old
+    drop_probability: float = bounded_field(0.0, 0.0, 1.0)  # chance a frame is lost and the last one repeated
+    tilt_offset_deg: float = bounded_field(0.0, -45.0, 45.0)  # degrees added to the camera's tilt
 
 
 @dataclass(frozen=True)

@@ -217,6 +217,55 @@ class PhysicsSpec:
         return max(1, round(self.control_step / self.dt))
 
 
+def bounded_field(default, low: float, high: float | None = None, strict: bool = False):
+    """A record field with its bounds, checked when a file is parsed (``strict``: above ``low``)."""
+    metadata = {"min": low, "strict": strict}
+    if high is not None:
+        metadata["max"] = high
+    return field(default=default, metadata=metadata)
+
+
+@dataclass(frozen=True)
+class GeneratorSpec:
+    """A procedural map (see :mod:`marl_robobo.sim.mapgen`): how many of each obstacle it asks
+    for, their sizes (m), the least gap between obstacles and the map seeds drawn from."""
+
+    seed_start: int = bounded_field(0, 0)  # the first map seed
+    maps: int = bounded_field(1_000_000, 1)  # map seeds drawn from: seed_start .. seed_start + maps - 1
+    min_gap: float = bounded_field(0.32, 0.2, 2.0)  # m between any two obstacles, and obstacles and walls
+    posts: int = bounded_field(0, 0, 100)
+    post_radius_min: float = bounded_field(0.03, 0.01, 0.5)
+    post_radius_max: float = bounded_field(0.08, 0.01, 0.5)
+    crates: int = bounded_field(0, 0, 100)
+    crate_min: float = bounded_field(0.10, 0.02, 1.0)  # a side of a crate
+    crate_max: float = bounded_field(0.30, 0.02, 1.0)
+    walls: int = bounded_field(0, 0, 100)  # thin walls at any angle
+    wall_min: float = bounded_field(0.30, 0.05, 5.0)
+    wall_max: float = bounded_field(0.80, 0.05, 5.0)
+    pockets: int = bounded_field(0, 0, 50)  # two walls meeting in a V
+    pocket_arm: float = bounded_field(0.35, 0.1, 2.0)
+    pocket_angle_min: float = bounded_field(30.0, 10.0, 150.0)  # degrees between the arms
+    pocket_angle_max: float = bounded_field(70.0, 10.0, 150.0)
+    corridors: int = bounded_field(0, 0, 20)  # two parallel walls
+    corridor_length_min: float = bounded_field(0.6, 0.1, 5.0)
+    corridor_length_max: float = bounded_field(1.2, 0.1, 5.0)
+    corridor_width: float = bounded_field(0.40, 0.2, 2.0)  # between the two walls, at least min_gap
+    attempts: int = bounded_field(300, 1, 100_000)  # draws per obstacle before it is left out
+
+    def check(self, source: str, key: str = "generator") -> None:
+        for low, high in (("post_radius_min", "post_radius_max"), ("crate_min", "crate_max"), ("wall_min", "wall_max"),
+                          ("pocket_angle_min", "pocket_angle_max"), ("corridor_length_min", "corridor_length_max")):  # fmt: skip
+            if getattr(self, low) > getattr(self, high):
+                raise ScenarioError(source, f"{key}.{low}", f"at most {key}.{high} ({getattr(self, high):g})", getattr(self, low))
+        from marl_robobo.sim.mapgen import HELD_OUT_START
+
+        if self.seed_start < HELD_OUT_START < self.seed_start + self.maps:
+            raise ScenarioError(source, f"{key}.maps", f"a range of map seeds that ends by {HELD_OUT_START:,} (the held-out "
+                                f"maps start there), from seed_start {self.seed_start}", self.maps)  # fmt: skip
+        if self.corridor_width < self.min_gap:
+            raise ScenarioError(source, f"{key}.corridor_width", f"at least {key}.min_gap ({self.min_gap:g} m)", self.corridor_width)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario file."""
@@ -233,6 +282,7 @@ class Scenario:
     camera: CameraSpec = CameraSpec()
     drive: DriveSpec = DriveSpec()
     physics: PhysicsSpec = PhysicsSpec()
+    generator: GeneratorSpec | None = None  # a fresh procedural map at every reset, added to the fixed obstacles
     source: str = field(default="<memory>", compare=False)
 
 
@@ -389,10 +439,16 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
     """Parse and validate the TOML text of a scenario."""
     scenario = dataclasses.replace(parse_record(Scenario, read_toml(text, source), source, ""), source=source)
     _check_geometry(scenario)
-    if scenario.food.count:
+    placed = scenario
+    if scenario.generator is not None:
+        from marl_robobo.sim.mapgen import fixed_map
+
+        scenario.generator.check(source)
+        placed = fixed_map(scenario, scenario.generator.seed_start)  # the first map must take the robots and food
+    if placed.food.count:
         from marl_robobo.sim.placement import check_food_fits
 
-        check_food_fits(scenario)
+        check_food_fits(placed)
     return scenario
 
 

@@ -23,7 +23,7 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
-from marl_robobo.sim import geometry, placement, raycast, sensors
+from marl_robobo.sim import geometry, mapgen, placement, raycast, sensors
 from marl_robobo.sim.camera import Camera
 from marl_robobo.sim.reality import NOMINAL, RealityEpisode, RealityProfile
 from marl_robobo.sim.robot import Robot, wheel_speed
@@ -72,7 +72,7 @@ class World:
         """Run under ``reality`` from the next :meth:`reset` on; the scenario's IR response is
         the profile's where it names one."""
         self.reality = reality
-        scenario = self.scenario = reality.scenario_for(self.base_scenario)
+        scenario = self.scenario = self._template = reality.scenario_for(self.base_scenario)
         act = reality.actuation
         self._drive = dataclasses.replace(
             scenario.drive, left_gain=scenario.drive.left_gain * act.left_gain, right_gain=scenario.drive.right_gain * act.right_gain
@@ -116,6 +116,8 @@ class World:
             self.rng = rng
         elif seed is not None:
             self.rng = np.random.default_rng(seed)
+        if self._template.generator is not None:  # a procedural map: a fresh one from the generator
+            self.scenario = mapgen.draw_map(self._template, self.rng)
         sc = self.scenario
         self.space = pymunk.Space()
         self.space.collision_slop = _COLLISION_SLOP
