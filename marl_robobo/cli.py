@@ -204,12 +204,14 @@ def _cotraining_curves(metrics):
 @click.option("--scenario", "scenarios", required=True, multiple=True, help="Scenario name or .toml file, trained on or not; repeat for several.")
 @click.option("--protocol", help="Run with this protocol's env options (its [env] table), as its training did: for a baseline, "
               "the settings its learned tables are compared under.")  # fmt: skip
+@click.option("--held-out", type=click.IntRange(0), default=0, show_default=True,
+              help="Evaluate a procedural --scenario on this many of its held-out maps, map by map (0: maps drawn as in training).")  # fmt: skip
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: an epoch of the task (1000; predator-prey 500).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
-def evaluate(task, table_paths, policy, scenarios, protocol, episodes, steps, seed, env_options, out):
+def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes, steps, seed, env_options, out):
     """Run the greedy policy of saved tables, or a baseline, for some episodes of TASK on each map.
 
     A learned table runs with the environment options it was trained with; --protocol sets a
@@ -226,6 +228,12 @@ def evaluate(task, table_paths, policy, scenarios, protocol, episodes, steps, se
         _check_writable(out.parent)
     steps = steps or (500 if task == "predator_prey" else 1000)
     base = _protocol_env(task, protocol)
+    if held_out:
+        from marl_robobo.sim.mapgen import with_held_out
+
+        for scenario in scenarios:
+            _load(scenario)  # a bad name fails here, naming it
+        scenarios = with_held_out(scenarios, held_out)
     frames = []
     try:
         for table_path in table_paths or [None]:

@@ -324,8 +324,10 @@ class ForagingEnv(RoboboTaskEnv):
 
     The target is the largest green blob OpenCV finds in the camera frame: close when it
     fills at least 2 % of the frame, left or right in the outer thirds of the image. A
-    visible target wins over an obstacle; obstacles come from the IR sensors as in task 1
-    (front, left, right only). "Last seen" remembers the side of the last sighting.
+    visible target wins over an obstacle (the paper's table); with
+    ``target_priority="obstacle_ahead"`` an obstacle close ahead wins over it, so that food
+    seen beyond a wall does not hide the wall. Obstacles come from the IR sensors as in
+    task 1 (front, left, right only). "Last seen" remembers the side of the last sighting.
 
     ``features``: ``Box(0, high, (12,), float32)``: the eight IR readings, then whether a
     green blob is seen, its centroid x and y (shares of the frame) and its area share.
@@ -345,8 +347,8 @@ class ForagingEnv(RoboboTaskEnv):
 
     ## Arguments
     ``scenario`` (default ``"foraging"``), ``observation``, ``max_steps``, ``ir_threshold``,
-    ``food_reward``, ``close_area``, ``render_mode``, ``reality`` and ``reality_ranges`` (as in
-    :class:`ObstacleAvoidanceEnv`).
+    ``food_reward``, ``close_area``, ``target_priority``, ``render_mode``, ``reality`` and
+    ``reality_ranges`` (as in :class:`ObstacleAvoidanceEnv`).
     """
 
     def __init__(
@@ -357,6 +359,7 @@ class ForagingEnv(RoboboTaskEnv):
         ir_threshold: float | None = None,
         food_reward: float = 0.0,
         close_area: float = 0.02,
+        target_priority: str = "target",
         render_mode: str | None = None,
         reality=None,
         **kwargs,
@@ -364,7 +367,9 @@ class ForagingEnv(RoboboTaskEnv):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
+        if target_priority not in ("target", "obstacle_ahead"):
+            raise ValueError(f"target_priority must be 'target' (the paper's) or 'obstacle_ahead', got {target_priority!r}")
         reality = load_reality(reality)
         ir = ir_states(reality.scenario_for(sc), ir_threshold)
-        task = Foraging(ir=ir, blobs=BlobStates(close_area=close_area), food_reward=food_reward)
+        task = Foraging(ir=ir, blobs=BlobStates(close_area=close_area), food_reward=food_reward, priority=target_priority)
         super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

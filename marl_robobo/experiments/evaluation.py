@@ -46,7 +46,7 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
     steps = steps or ev.steps
     tables_of = {seed: load_tables(run_dir) for seed, run_dir in runs}
     frames = []
-    for scenario in tqdm(ev.scenarios, desc="evaluating", unit="scenario", leave=False, disable=not progress):
+    for scenario in tqdm(ev.maps(), desc="evaluating", unit="scenario", leave=False, disable=not progress):
         for seed, tables in tables_of.items():
             if protocol.task == "predator_prey":
                 for policy in ("learned", "random", "braitenberg"):

@@ -62,6 +62,15 @@ class EvaluationSpec:
     scenarios: tuple[str, ...] = ()
     episodes: int = field(default=3, metadata={"min": 0, "strict": True})
     steps: int = field(default=1000, metadata={"min": 0, "strict": True})
+    # A procedural scenario above is evaluated on this many of its held-out maps (0: on maps
+    # drawn as in training).
+    held_out_maps: int = field(default=0, metadata={"min": 0, "strict": False})
+
+    def maps(self) -> list[str]:
+        """The scenarios evaluated on, procedural ones as their held-out maps."""
+        from marl_robobo.sim.mapgen import with_held_out
+
+        return with_held_out(self.scenarios, self.held_out_maps)
 
 
 @dataclass(frozen=True)

@@ -138,7 +138,7 @@ def _job(protocol: Protocol, setting: dict, seed: int, out: str, epochs, steps, 
     run_dir = Path(out) / "runs" / run_dir_name(spec, seed, setting_slug(setting))
     train(spec, seed, run_dir, progress=False)
     ev = spec.evaluation
-    scenarios = list(scenarios or ev.scenarios or dict.fromkeys(s.scenario for s in spec.stages))
+    scenarios = list(scenarios or ev.maps() or dict.fromkeys(s.scenario for s in spec.stages))
     evaluation = {"scenarios": scenarios, "episodes": episodes or ev.episodes, "steps": steps or ev.steps, "seed": 1000 + seed}
     cache = run_dir / "sweep_evaluation.json"
     if cache.is_file() and json.loads(cache.read_text())["evaluation"] == evaluation:

@@ -23,6 +23,7 @@ import pandas as pd
 from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
 from marl_robobo.experiments.runs import RunDirectory, load_tables
+from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
 
 
@@ -48,7 +49,7 @@ def run_info(run_dir: str | Path) -> dict:
     randomization = protocol.get("randomization") or {"profile": "nominal", "ranges": {}}
     return {
         "path": str(run.path), "protocol": protocol["name"], "task": protocol["task"], "seed": config["seed"],
-        "tables": tables, "env": dict(protocol.get("env", {})), "scenarios": list(protocol["evaluation"]["scenarios"]),
+        "tables": tables, "env": dict(protocol.get("env", {})), "scenarios": with_held_out(protocol["evaluation"]["scenarios"], protocol["evaluation"].get("held_out_maps", 0)),
         "steps": int(protocol["evaluation"]["steps"]), "randomization": randomization,
     }  # fmt: skip
 

@@ -230,3 +230,17 @@ def _obstacle_groups(scenario: Scenario) -> list[list]:
         groups.append(group)
     groups += [[geometry.spec_outline(s)] for s in (*scenario.boxes, *scenario.cylinders)]
     return groups
+
+
+def with_held_out(names, count: int) -> list[str]:
+    """Scenario names with each procedural one replaced by its first ``count`` held-out maps
+    (``NAME#SEED``); fixed scenarios stay as they are. ``count`` 0 changes nothing."""
+    from marl_robobo.sim.scenario import load_scenario
+
+    expanded = []
+    for name in names:
+        if count and "#" not in str(name) and load_scenario(name).generator is not None:
+            expanded += [f"{name}#{HELD_OUT_START + k}" for k in range(count)]
+        else:
+            expanded.append(name)
+    return expanded

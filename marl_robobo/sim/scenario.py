@@ -479,7 +479,18 @@ def read_text_file(path: Path, source: str) -> str:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario by name, or any scenario file by path."""
+    """Load a built-in scenario by name, or any scenario file by path; ``NAME#SEED`` is the
+    map of one seed of a procedural scenario (see :mod:`marl_robobo.sim.mapgen`)."""
+    if isinstance(name_or_path, str) and "#" in name_or_path:
+        base, _, seed = name_or_path.rpartition("#")
+        if not seed.isdigit():
+            raise KeyError(f"expected NAME#SEED, a map seed after the '#', got {name_or_path!r}")
+        from marl_robobo.sim.mapgen import fixed_map
+
+        try:
+            return fixed_map(load_scenario(base), int(seed))
+        except ValueError as err:
+            raise KeyError(str(err)) from None
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():

@@ -110,6 +110,7 @@ class Foraging:
     ir: IRStates = IRStates()
     blobs: BlobStates = BlobStates()
     food_reward: float = 0.0
+    priority: str = "target"  # or "obstacle_ahead": an obstacle close ahead outranks food in view
     colour: str = "green"
     name: str = "foraging"
     states: tuple[str, ...] = FORAGING_STATES
@@ -118,7 +119,7 @@ class Foraging:
     needs_camera: bool = True
 
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
-        return target_state(self.ir, self.blobs, readings, blob, memory)
+        return target_state(self.ir, self.blobs, readings, blob, memory, self.priority)
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}

@@ -98,3 +98,15 @@ def test_render_map_draws_the_maps(tmp_path):
     assert out.stat().st_size > 2000 and f"seeds {HELD_OUT_START}..{HELD_OUT_START + 3}" in result.output
     result = CliRunner().invoke(main, ["render-map", "oa_walls", "--out", str(out)])
     assert result.exit_code == 2 and "has no [generator] table" in result.output
+
+
+def test_a_map_loads_by_name_and_seed_and_a_protocol_evaluates_held_out_maps():
+    assert load_scenario("gen_clutter#1000003") == fixed_map(load_scenario("gen_clutter"), 1_000_003)
+    with pytest.raises(KeyError, match="has no \\[generator\\] table"):
+        load_scenario("oa_walls#3")
+    with pytest.raises(KeyError, match="a map seed after the '#'"):
+        load_scenario("gen_clutter#x")
+    from marl_robobo.experiments.protocols import load_protocol
+
+    maps = load_protocol("obstacle_avoidance_general").evaluation.maps()
+    assert maps[:2] == ["gen_clutter#1000000", "gen_clutter#1000001"] and len(maps) == 20 + 4 and "oa_rooms" in maps

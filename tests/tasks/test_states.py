@@ -128,3 +128,23 @@ def test_blob_thresholds():
 
     blob = Blob("green", cx=10, cy=10, area=200, bbox=(0, 0, 10, 10), frame_width=64, frame_height=48)
     assert states.side(blob).name == "LEFT" and states.close(blob)
+
+
+def test_an_obstacle_ahead_can_outrank_food_in_view():
+    """The paper's table tells a robot facing a wall about food beyond it; the named option
+    tells it about the wall."""
+    import numpy as np
+
+    from marl_robobo.sim.vision import Blob
+    from marl_robobo.tasks.perception import BlobStates, IRStates, target_state
+
+    ir = IRStates(threshold=8.0)
+    from marl_robobo.sim.geometry import IR_NAMES
+
+    readings = np.zeros(8)
+    readings[IR_NAMES.index("FrontC")] = 50.0  # an obstacle close ahead
+    blob = Blob("green", cx=32.0, cy=24.0, area=20, bbox=(28, 20, 8, 8), frame_width=64, frame_height=48)  # far, centre
+    paper, memory = target_state(ir, BlobStates(), readings, blob, {}), {}
+    wall_first = target_state(ir, BlobStates(), readings, blob, memory, "obstacle_ahead")
+    assert paper in (0, 1, 2) and wall_first == 6 and memory["last_seen"] is not None
+    assert target_state(ir, BlobStates(), np.zeros(8), blob, {}, "obstacle_ahead") == paper  # nothing ahead: the food
