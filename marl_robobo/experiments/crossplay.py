@@ -148,8 +148,8 @@ def strengths(table: pd.DataFrame) -> pd.DataFrame:
     predator's capture rate against the fixed prey and every run's final prey (its own
     included), and the final prey's escape rate against the fixed predators and every run's
     final predator."""
-    final = table.groupby("run").apply(lambda t: t[t.kind == "within"].predator.str.removeprefix("epoch ").astype(int).max(),
-                                       include_groups=False)  # fmt: skip
+    within = table[table.kind == "within"]
+    final = within.predator.str.removeprefix("epoch ").astype(int).groupby(within.run).max()
     label = {run: f"epoch {e}" for run, e in final.items()}
     own = table[(table.kind == "within") & (table.predator == table.run.map(label)) & (table.prey == table.run.map(label))]
     own = own.assign(opponent_run=own.run)

@@ -25,8 +25,7 @@ def runs(tmp_path_factory):
 
 def test_every_pairing_is_played(runs):
     table = crossplay(runs, episodes=2, steps=40, workers=1, progress=False)
-    pairings = table.groupby(["run", "kind"]).apply(lambda t: t.groupby(["predator", "prey", "opponent_run"]).ngroups,
-                                                    include_groups=False)  # fmt: skip
+    pairings = table.drop_duplicates(["run", "kind", "predator", "prey", "opponent_run"]).groupby(["run", "kind"]).size()
     for run in runs:
         assert pairings[run, "within"] == 2 * 2  # snapshots after epochs 2 and 4, each side against each
         assert pairings[run, "fixed prey"] == len(SCRIPTED_PREY) + 1  # the scripts and a random prey
