@@ -30,7 +30,7 @@ from marl_robobo.sim.scenario import Scenario
 from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
 from marl_robobo.tasks.perception import BlobStates
-from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
+from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts, oa_task_states
 
 
 class RoboboTaskEnv(gym.Env):
@@ -259,7 +259,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ``"features"`` or ``"normalized"``), ``max_steps``, ``ir_threshold``, ``ir_priority`` (``"front"`` or
     ``"stronger"``), ``progress_reward``,
     ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
-    ``reverse_speed`` (the wheel command of ``backwards``, 60), ``render_mode`` (``"rgb_array"``),
+    ``reverse_speed`` (the wheel command of ``backwards``, 60), ``side_memory`` (steps an
+    obstacle that left the side sensors is remembered, adding two states; 0, the paper's 7
+    states), ``render_mode`` (``"rgb_array"``),
     ``reality`` (a reality profile: a name in ``scenarios/reality/``, a path or a
     :class:`~marl_robobo.sim.reality.RealityProfile`; nominal by default) and ``reality_ranges``
     (domain randomization, ``{section: {field: [low, high]}}``: one draw per episode from the
@@ -282,17 +284,24 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         collision_reward: float = 0.0,
         coverage_reward: float = 0.0,
         reverse_speed: int = 60,
+        side_memory: int = 0,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if isinstance(side_memory, bool) or not isinstance(side_memory, int) or not 0 <= side_memory <= 50:
+            raise ValueError(f"side_memory must be a whole number of steps, 0 (the paper's 7 states) to 50, got {side_memory!r}")
         reality = load_reality(reality)
+        states, rewards = oa_task_states(side_memory)
         task = ObstacleAvoidance(
             ir=ir_states(reality.scenario_for(sc), ir_threshold, ir_priority),
             progress_reward=progress_reward,
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,
+            side_memory=side_memory,
+            states=states,
+            state_rewards=rewards,
             actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),
         )
         super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

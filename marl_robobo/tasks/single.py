@@ -42,6 +42,11 @@ _BAD_DECISIONS = {
     (1, "up_left"), (1, "back_right"), (2, "up_right"), (2, "back_left"), (3, "back_left"), (4, "back_right"),
 }  # fmt: skip
 
+#: With ``side_memory``: free space, but an obstacle was seen on that side a few steps ago. It
+#: now sits beside the robot, between the front and back sensors, where no IR sensor looks.
+OA_MEMORY_STATES: tuple[str, ...] = ("nothing_object_was_left", "nothing_object_was_right")
+_MEMORY_BAD_DECISIONS = {(7, "up_left"), (7, "back_right"), (8, "up_right"), (8, "back_left")}
+
 FORAGING_STATES: tuple[str, ...] = target_states("target")
 FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
 
@@ -69,12 +74,19 @@ class ObstacleAvoidance:
     time in the episode, driving forwards: circling in free space, which the paper's reward
     and the progress term both pay for, earns nothing after the first lap, and neither does
     shuttling back and forth in front of a wall.
+
+    ``side_memory`` (0 by default: the paper's 7 states) adds two states, 9 in all: for that
+    many steps after an obstacle on the left (right) leaves every sensor, free space reads
+    ``nothing_object_was_left`` (``_right``), reward +1 as ``nothing``. An obstacle turned away
+    from then sits beside the robot, where no sensor looks, and the paper's table cannot tell
+    that from open floor (see :func:`oa_task_states`).
     """
 
     ir: IRStates = IRStates()
     progress_reward: float = 0.0
     collision_reward: float = 0.0
     coverage_reward: float = 0.0
+    side_memory: int = 0
     name: str = "obstacle_avoidance"
     states: tuple[str, ...] = OA_STATES
     actions: tuple[Action, ...] = MOVE_ACTIONS
@@ -82,12 +94,24 @@ class ObstacleAvoidance:
     needs_camera: bool = False
 
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
-        return _OA_STATE_OF[self.ir.classify(readings)]
+        obstacle = self.ir.classify(readings)
+        if not self.side_memory:
+            return _OA_STATE_OF[obstacle]
+        if obstacle in (Obstacle.LEFT, Obstacle.RIGHT):
+            memory["side"], memory["age"] = obstacle, 0
+        elif obstacle == Obstacle.NONE and memory.get("side") is not None:
+            memory["age"] += 1
+            if memory["age"] <= self.side_memory:
+                return 7 if memory["side"] == Obstacle.LEFT else 8
+            memory["side"] = None
+        else:
+            memory["side"] = None  # something else is sensed: the side is no longer the news
+        return _OA_STATE_OF[obstacle]
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}
         if self.progress_reward:
-            free = self.states[state] == "nothing"
+            free = self.states[state].startswith("nothing")
             terms["progress"] = self.progress_reward * max(step.forward, 0.0) / step.max_forward if free else 0.0
         if self.collision_reward:
             terms["collision"] = self.collision_reward * step.contact
@@ -96,7 +120,14 @@ class ObstacleAvoidance:
         return terms
 
     def bad_decision(self, state: int, action: Action) -> bool:
-        return (state, action.name) in _BAD_DECISIONS
+        return (state, action.name) in _BAD_DECISIONS or (state, action.name) in _MEMORY_BAD_DECISIONS
+
+
+def oa_task_states(side_memory: int) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """The obstacle-avoidance state labels and rewards: the paper's 7, or 9 with side memory."""
+    if not side_memory:
+        return OA_STATES, OA_REWARDS
+    return (*OA_STATES, *OA_MEMORY_STATES), (*OA_REWARDS, 1.0, 1.0)
 
 
 @dataclass(frozen=True)

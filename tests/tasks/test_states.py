@@ -148,3 +148,23 @@ def test_an_obstacle_ahead_can_outrank_food_in_view():
     wall_first = target_state(ir, BlobStates(), readings, blob, memory, "obstacle_ahead")
     assert paper in (0, 1, 2) and wall_first == 6 and memory["last_seen"] is not None
     assert target_state(ir, BlobStates(), np.zeros(8), blob, {}, "obstacle_ahead") == paper  # nothing ahead: the food
+
+
+def test_side_memory_tells_free_space_from_an_obstacle_just_turned_away_from():
+    import numpy as np
+
+    from marl_robobo.sim.geometry import IR_NAMES
+    from marl_robobo.tasks.perception import IRStates
+    from marl_robobo.tasks.single import ObstacleAvoidance, oa_task_states
+
+    states, rewards = oa_task_states(2)
+    task = ObstacleAvoidance(ir=IRStates(threshold=8.0), side_memory=2, states=states, state_rewards=rewards)
+    left, free = np.zeros(8), np.zeros(8)
+    left[IR_NAMES.index("FrontL")] = 50.0
+    memory = {}
+    seen = [states[task.state(r, None, memory)] for r in (left, free, free, free)]
+    assert seen == ["object_left", "nothing_object_was_left", "nothing_object_was_left", "nothing"]
+    paper = ObstacleAvoidance(ir=IRStates(threshold=8.0))
+    assert [paper.states[paper.state(r, None, {})] for r in (left, free)] == ["object_left", "nothing"]
+    assert len(states) == 9 and rewards[-2:] == (1.0, 1.0)
+    assert task.bad_decision(7, paper.actions[1]) and not task.bad_decision(7, paper.actions[2])  # up_left turns back into it
