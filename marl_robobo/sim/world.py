@@ -99,7 +99,8 @@ class World:
         top = abs(wheel_speed(100, sc.drive)) * max(self._drive.left_gain, self._drive.right_gain)
         # The fastest-moving point of a robot is a corner while it spins in place.
         corner_speed = max(top, 2 * top * geometry.ROBOT_RADIUS / geometry.WHEEL_SEPARATION, 1e-9)
-        thinnest = min([sc.arena.wall_thickness, *(w.thickness for w in sc.maze)])
+        generated = [mapgen.THIN] if sc.generator is not None and (sc.generator.walls or sc.generator.pockets or sc.generator.corridors) else []
+        thinnest = min([sc.arena.wall_thickness, *(w.thickness for w in sc.maze), *generated])
         if corner_speed * sc.physics.dt > thinnest / 2:
             raise ValueError(
                 f"{sc.source}: physics.dt: expected a time step under {thinnest / 2 / corner_speed:.4f} s, so that "
