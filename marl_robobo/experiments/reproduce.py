@@ -201,7 +201,6 @@ def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
     from marl_robobo.experiments.runs import SINGLE, load_tables
     from marl_robobo.sim.render import save_video
 
-    shown = GIF_SCENARIOS
     gifs = {}
     for task in tasks:
         protocol = load_protocol(SHOWN[task])
@@ -209,9 +208,9 @@ def _render_agents(out: Path, runs, tasks, steps: int) -> dict[str, Path]:
         tables = load_tables(run_dir)
         label = f"{protocol.name}, seed {seed}"
         if task == "predator_prey":
-            frames = render_chase(tables, shown[task], steps, seed, 240, protocol.env, label=label)
+            frames = render_chase(tables, GIF_SCENARIOS[task], steps, seed, 240, protocol.env, label=label)
         else:
-            frames = render_episode(TablePolicy(tables[SINGLE]), task, shown[task], steps, seed, 240, protocol.env, label=label)
+            frames = render_episode(TablePolicy(tables[SINGLE]), task, GIF_SCENARIOS[task], steps, seed, 240, protocol.env, label=label)
         gifs[task] = save_video(frames, out / f"agent_{task}.gif", 5)
     return gifs
 
