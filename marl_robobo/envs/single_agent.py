@@ -334,8 +334,8 @@ class ForagingEnv(RoboboTaskEnv):
     The target is the largest green blob OpenCV finds in the camera frame: close when it
     fills at least 2 % of the frame, left or right in the outer thirds of the image. A
     visible target wins over an obstacle (the paper's table); with
-    ``target_priority="obstacle_ahead"`` an obstacle close ahead wins over it, so that food
-    seen beyond a wall does not hide the wall. Obstacles come from the IR sensors as in
+    ``target_priority="obstacle_ahead"`` an obstacle close ahead (front, front-left or
+    front-right) wins over it, so that food seen beyond a wall does not hide the wall. Obstacles come from the IR sensors as in
     task 1 (front, left, right only). "Last seen" remembers the side of the last sighting.
 
     ``features``: ``Box(0, high, (12,), float32)``: the eight IR readings, then whether a

@@ -167,13 +167,15 @@ def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Bl
     0-2 target far left/centre/right, 3-5 target close left/centre/right, 6-8 object
     front/left/right, 9-10 nothing but last seen left/right, 11 nothing. A visible target wins
     over an obstacle (the paper's table, ``priority="target"``); with
-    ``priority="obstacle_ahead"`` an obstacle close ahead wins over a target in view, so that
-    a robot facing a wall with food beyond it is told about the wall. ``memory`` keeps the
-    side of the last sighting between steps.
+    ``priority="obstacle_ahead"`` an obstacle close ahead (front, front-left or front-right)
+    wins over a target in view, so that a robot pressed against a wall with food beyond it is
+    told about the wall. ``memory`` keeps the side of the last sighting between steps.
     """
-    if blob is not None and priority == "obstacle_ahead" and ir.classify(readings) == Obstacle.FRONT:
-        memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
-        return 6
+    if blob is not None and priority == "obstacle_ahead":
+        ahead = ir.classify(readings)
+        if ahead in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
+            memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
+            return 6 + (int(ahead) - 1)
     if blob is not None:
         memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
         return (3 if blobs.close(blob) else 0) + int(blobs.side(blob))

@@ -141,7 +141,7 @@ class Foraging:
     ir: IRStates = IRStates()
     blobs: BlobStates = BlobStates()
     food_reward: float = 0.0
-    priority: str = "target"  # or "obstacle_ahead": an obstacle close ahead outranks food in view
+    priority: str = "target"  # or "obstacle_ahead": an obstacle ahead (front, front-left or -right) outranks food in view
     colour: str = "green"
     name: str = "foraging"
     states: tuple[str, ...] = FORAGING_STATES

@@ -148,6 +148,10 @@ def test_an_obstacle_ahead_can_outrank_food_in_view():
     wall_first = target_state(ir, BlobStates(), readings, blob, memory, "obstacle_ahead")
     assert paper in (0, 1, 2) and wall_first == 6 and memory["last_seen"] is not None
     assert target_state(ir, BlobStates(), np.zeros(8), blob, {}, "obstacle_ahead") == paper  # nothing ahead: the food
+    corner = np.zeros(8)
+    corner[IR_NAMES.index("FrontLL")] = 180.0  # pressed against a wall at the front-left corner
+    assert target_state(ir, BlobStates(), corner, blob, {}) == paper
+    assert target_state(ir, BlobStates(), corner, blob, {}, "obstacle_ahead") == 7  # object_left
 
 
 def test_side_memory_tells_free_space_from_an_obstacle_just_turned_away_from():
