@@ -20,7 +20,17 @@ class Camera:
         self.focal = (spec.width / 2.0) / math.tan(spec.fov / 2.0)  # px
         # Column centres, left to right; angles are positive to the robot's left.
         self.column_angles = np.arctan(((spec.width / 2.0) - (np.arange(spec.width) + 0.5)) / self.focal)
-        self.background = background_image(spec.width, spec.height, self.focal, spec.tilt, spec.mount_height, floor_colour, SKY)
+        self.floor_colour = floor_colour
+        self.background = self.nominal_background = self._background(floor_colour, SKY)
+
+    def _background(self, floor, sky) -> np.ndarray:
+        spec = self.spec
+        return background_image(spec.width, spec.height, self.focal, spec.tilt, spec.mount_height, floor, sky)
+
+    def recolour(self, adjust=None) -> None:
+        """Render the floor and sky through ``adjust`` (BGR colours to BGR colours, as a
+        reality profile's camera changes them), or as they are when it is None."""
+        self.background = self.nominal_background if adjust is None else self._background(adjust(self.floor_colour), adjust(SKY))
 
     def render(self, poses: np.ndarray, scene: Scene) -> np.ndarray:
         """(N, H, W, 3) uint8 BGR frames, one per pose."""

@@ -156,6 +156,9 @@ def _image_row(depth, dz, cos_tilt, sin_tilt, focal, cy):
 
 @njit(cache=True)
 def _draw_span(out, zbuf, i, col, depth, top, bottom, r, g, b):
+    brightest = max(r, g, b)
+    if brightest > 255.0:  # an over-exposed colour saturates at its own hue
+        r, g, b = r * 255.0 / brightest, g * 255.0 / brightest, b * 255.0 / brightest
     height = out.shape[1]
     r0 = max(0, int(math.ceil(top - 0.5)))
     r1 = min(height, int(math.ceil(bottom - 0.5)))
@@ -317,6 +320,7 @@ def background_image(width: int, height: int, focal: float, tilt: float, mount_h
     dist = np.where(below, mount_height * horizontal / np.where(below, -vertical, 1.0), 0.0)
     out[below] = np.asarray(floor, float) / (1.0 + _SHADE_PER_METRE * dist[below])[:, None]
     out[~below] = np.asarray(sky, float)
+    out *= np.minimum(1.0, 255.0 / np.maximum(out.max(axis=1, keepdims=True), 1e-9))  # over-exposed rows keep their hue
     return np.repeat(out.astype(np.uint8)[:, None, :], width, axis=1)
 
 

@@ -92,6 +92,32 @@ class CameraReality:
     drop_probability: float = bounded_field(0.0, 0.0, 1.0)  # chance a frame is lost and the last one repeated
     tilt_offset_deg: float = bounded_field(0.0, -45.0, 45.0)  # degrees added to the camera's tilt
 
+    @property
+    def changes_colours(self) -> bool:
+        return bool(self.hue_shift) or self.saturation_gain != 1.0 or self.exposure_gain != 1.0
+
+    def adjust_colours(self, bgr) -> np.ndarray:
+        """BGR colours (0..255, any leading shape, as floats) with the hue shifted and the
+        saturation and value (brightness) scaled in HSV; a value past 255 is left for the
+        renderer to saturate. The world renders its objects, floor and sky in these colours:
+        on flat-shaded surfaces that is exactly the per-pixel change (hue and saturation do not
+        change with shading, and value scales with it), without converting every frame."""
+        bgr = np.asarray(bgr, dtype=float)
+        value = bgr.max(axis=-1)
+        chroma = value - bgr.min(axis=-1)
+        b, g, r = np.moveaxis(bgr, -1, 0)
+        safe = np.where(chroma > 0, chroma, 1.0)
+        hue = np.where(value == r, (g - b) / safe, np.where(value == g, 2.0 + (b - r) / safe, 4.0 + (r - g) / safe))
+        hue = np.mod(hue + self.hue_shift / 30.0, 6.0)  # sextants; an OpenCV hue unit is 2 degrees
+        saturation = np.minimum(np.where(value > 0, chroma / np.where(value > 0, value, 1.0), 0.0) * self.saturation_gain, 1.0)
+        value = value * self.exposure_gain
+        # HSV to BGR: each channel is value less chroma times a ramp in hue (blue n=1, green 3, red 5).
+        channels = []
+        for n in (1.0, 3.0, 5.0):
+            k = np.mod(n + hue, 6.0)
+            channels.append(value - value * saturation * np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0))
+        return np.stack(channels, axis=-1)
+
 
 @dataclass(frozen=True)
 class RealityProfile:
@@ -265,17 +291,6 @@ def with_values(profile: RealityProfile, values: dict[str, object]) -> RealityPr
 _NOISE_BANK = 16  # noise frames drawn per episode
 
 
-def _colour_luts(cam: CameraReality) -> np.ndarray | None:
-    """A (256, 1, 3) lookup table of the hue shift and the saturation and exposure gains, applied
-    to an HSV frame (OpenCV's 8-bit scale, hue 0..179); None when they change nothing."""
-    if not cam.hue_shift and cam.saturation_gain == 1.0 and cam.exposure_gain == 1.0:
-        return None
-    levels = np.arange(256, dtype=np.float64)
-    hue = np.where(levels < 180, np.mod(levels + round(cam.hue_shift), 180), levels)
-    channels = (hue, levels * cam.saturation_gain, levels * cam.exposure_gain)
-    return np.clip(np.stack(channels, axis=-1), 0, 255).astype(np.uint8).reshape(256, 1, 3)
-
-
 def _split_noise(noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Signed noise as the two uint8 frames to add and to subtract (OpenCV saturates both)."""
     rounded = np.rint(np.clip(noise, -255, 255))
@@ -345,7 +360,6 @@ class RealityEpisode:
         self._next_status = 0.0
         self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
         self._delivered: list[np.ndarray | None] = [None] * n_robots
-        self._colour_luts = _colour_luts(profile.camera)
         self._noise_bank: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     # ------------------------------------------------------------------ IR
@@ -395,9 +409,6 @@ class RealityEpisode:
 
     def _degrade(self, frame: np.ndarray) -> np.ndarray:
         cam = self.profile.camera
-        if self._colour_luts is not None:
-            hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
-            frame = cv2.cvtColor(cv2.LUT(hsv, self._colour_luts), cv2.COLOR_HSV2BGR)
         if cam.blur:
             frame = cv2.GaussianBlur(frame, (0, 0), cam.blur)
         if cam.pixel_noise:

@@ -178,6 +178,10 @@ class World:
             self._shape_robot[robot.shape] = i
             self.robots.append(robot)
         scene.finish([COLOURS[r.colour] for r in sc.robots], geometry.ROBOT_HEIGHT, geometry.ROBOT_CORNERS)
+        cam = self.reality.camera
+        if cam.changes_colours:  # the phone's colour rendering: every surface in its colours
+            scene.obj_colour = cam.adjust_colours(scene.obj_colour)
+        self.camera.recolour(cam.adjust_colours if cam.changes_colours else None)
         self._pose_buffer = np.empty((len(self.robots), 3))
 
         # Touches are counted as they begin and end, so that no Python runs while a contact

@@ -3,6 +3,7 @@ same seed gives the same draws, and bad profiles are refused with the file and t
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -260,6 +261,31 @@ def test_hue_shift_moves_green_out_of_its_band(make_scenario):
     assert green_blob(facing_food(make_scenario).camera_frames()[0]) is not None
     shifted = facing_food(make_scenario, profile(camera={"hue_shift": 35.0}))
     assert green_blob(shifted.camera_frames()[0]) is None
+
+
+@pytest.mark.parametrize("camera", [{"hue_shift": 3.0, "saturation_gain": 0.85, "exposure_gain": 0.9},
+                                    {"hue_shift": -20.0, "saturation_gain": 1.3, "exposure_gain": 1.4}])  # fmt: skip
+def test_colours_rendered_shifted_match_opencvs_hsv_change_of_each_pixel(camera):
+    # The world renders its surfaces in the profile's colours; OpenCV's HSV conversion of the
+    # nominal frame, shifted and scaled pixel by pixel, must give the same frame up to its
+    # own 8-bit rounding.
+    cam = CameraReality(**camera)
+    levels = np.arange(256.0)
+    hue = np.where(levels < 180, np.mod(levels + round(cam.hue_shift), 180), levels)
+    lut = np.stack((hue, levels * cam.saturation_gain, levels * cam.exposure_gain), axis=-1)
+    lut = np.clip(lut, 0, 255).astype(np.uint8).reshape(256, 1, 3)
+    plain, shifted = World(load_scenario("foraging"), seed=3), World(load_scenario("foraging"), seed=3, reality=profile(camera=camera))
+    worst = 0
+    for world in (plain, shifted):
+        world.reset()
+    for _ in range(20):
+        for world in (plain, shifted):
+            world.set_wheels(0, 40, 60)
+            world.step()
+        expected = cv2.cvtColor(cv2.LUT(cv2.cvtColor(plain.camera_frames()[0], cv2.COLOR_BGR2HSV), lut), cv2.COLOR_HSV2BGR)
+        worst = max(worst, int(np.abs(expected.astype(int) - shifted.camera_frames()[0].astype(int)).max()))
+    assert np.abs(plain.camera_frames()[0].astype(int) - shifted.camera_frames()[0].astype(int)).max() > 10  # a real change
+    assert worst <= 2
 
 
 def test_jpeg_blurs_the_blob_a_little(make_scenario):
