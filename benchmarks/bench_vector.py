@@ -1,6 +1,9 @@
 """Environment steps per second of Foraging batched: one env in this process, marl_robobo's
 native vector env on 1..k workers, and Gymnasium's Sync and Async vector envs (SuperSuit's
-vector env for a Gymnasium environment, ``gym_vec_env_v0``, is Gymnasium's own).
+vector env for a Gymnasium environment, ``gym_vec_env_v0``, is Gymnasium's own); then the
+predator's side of predator-prey: one env, the native ``ChaseVectorEnv`` and SuperSuit's
+PettingZoo vector env (``pettingzoo_env_to_vec_env_v1`` and ``concat_vec_envs_v1``, in this
+process and on k processes), one learning predator per world against the scripted wanderer.
 
 Run: ``python benchmarks/bench_vector.py`` (``--workers 2`` on a 2-core machine). Every
 vectorizer steps the same number of environments with random actions; the figure is env-steps
@@ -18,8 +21,10 @@ import gymnasium as gym
 import numpy as np
 
 import marl_robobo  # noqa: F401  (registers the environments)
-from marl_robobo.envs import ForagingEnv
-from marl_robobo.vector import RoboboVectorEnv
+from marl_robobo.envs import ForagingEnv, predator_prey_v0
+from marl_robobo.vector import ChaseVectorEnv, RoboboVectorEnv
+
+CHASE = {"observation": "normalized"}
 
 
 def single_rate(steps: int) -> float:
@@ -32,6 +37,40 @@ def single_rate(steps: int) -> float:
         if terminated or truncated:
             env.reset()
     return steps / (time.perf_counter() - start)
+
+
+def single_chase_rate(steps: int) -> float:
+    env = predator_prey_v0.parallel_env(**CHASE)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 6, steps).tolist()
+    start = time.perf_counter()
+    for a in actions:
+        env.step({"predator_0": a})
+        if not env.agents:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+class _Chase:
+    """The native chase vector env with the predator's actions as one array, as SuperSuit takes them."""
+
+    def __init__(self, num_envs: int, workers: int):
+        self.envs, self.num_envs = ChaseVectorEnv(num_envs, workers, **CHASE), num_envs
+
+    def reset(self, seed=None):
+        return self.envs.reset(seed=seed)
+
+    def step(self, actions):
+        return self.envs.step({"predator_0": actions})
+
+    def close(self):
+        self.envs.close()
+
+
+def supersuit_chase(num_envs: int, cpus: int):
+    import supersuit as ss
+
+    return ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(predator_prey_v0.parallel_env(**CHASE)), num_envs, num_cpus=cpus)
 
 
 def vector_rate(envs, steps: int) -> float:
@@ -60,18 +99,30 @@ def main() -> None:
     args = parser.parse_args()
     one = max(single_rate(args.steps) for _ in range(args.repeats))
     print(f"Foraging, normalized features, random actions; {args.envs} environments per vectorizer, best of {args.repeats}")
-    print(f"{'vectorizer':<34} {'env-steps/s':>12} {'us/step':>9} {'x one env':>10}")
-    print(f"{'one env, in process':<34} {one:>12,.0f} {1e6 / one:>9.1f} {1.0:>10.2f}")
+    print(f"{'vectorizer':<38} {'env-steps/s':>12} {'us/step':>9} {'x one env':>10}")
+    print(f"{'one env, in process':<38} {one:>12,.0f} {1e6 / one:>9.1f} {1.0:>10.2f}")
     rows = [(f"marl_robobo.vector, {w} worker{'s' if w > 1 else ''}", lambda w=w: RoboboVectorEnv("foraging", args.envs, w, observation="normalized"))
             for w in range(1, args.workers + 1)]  # fmt: skip
     rows += [("gymnasium SyncVectorEnv", lambda: gym_envs("sync", args.envs)),
              (f"gymnasium AsyncVectorEnv ({args.envs} procs)", lambda: gym_envs("async", args.envs)),
              (f"gymnasium AsyncVectorEnv ({args.workers} procs)", lambda: gym_envs("async", args.workers))]  # fmt: skip
+    measure(rows, one, args)
+    one = max(single_chase_rate(args.steps) for _ in range(args.repeats))
+    print(f"\nPredator-prey, the predator's normalized features, random actions; {args.envs} worlds per vectorizer")
+    print(f"{'one env, in process':<38} {one:>12,.0f} {1e6 / one:>9.1f} {1.0:>10.2f}")
+    rows = [(f"marl_robobo ChaseVectorEnv, {w} worker{'s' if w > 1 else ''}", lambda w=w: _Chase(args.envs, w))
+            for w in range(1, args.workers + 1)]  # fmt: skip
+    rows += [("supersuit, in process", lambda: supersuit_chase(args.envs, 0)),
+             (f"supersuit, {args.workers} procs", lambda: supersuit_chase(args.envs, args.workers))]  # fmt: skip
+    measure(rows, one, args)
+
+
+def measure(rows, one: float, args) -> None:
     for label, make in rows:
         envs = make()
         rate = max(vector_rate(envs, args.steps) for _ in range(args.repeats))
         envs.close()
-        print(f"{label:<34} {rate:>12,.0f} {1e6 / rate:>9.1f} {rate / one:>10.2f}")
+        print(f"{label:<38} {rate:>12,.0f} {1e6 / rate:>9.1f} {rate / one:>10.2f}")
 
 
 if __name__ == "__main__":

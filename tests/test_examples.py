@@ -13,6 +13,9 @@ CASES = [
     ("sb3_ppo_foraging.py", ["--timesteps", "1024", "--envs", "2", "--episodes", "1"], "PPO after 1024 steps:", "stable_baselines3"),
     ("supersuit_sb3_predator.py", ["--timesteps", "1024", "--envs", "2", "--episodes", "1"], "PPO predator after 1024 steps:", "supersuit"),
     ("torchrl_collector.py", ["--frames", "400", "--batch", "200"], "collected 400 frames in batches of 200", "torchrl"),
+    # RLlib pins an older Gymnasium: .ci/run runs this one in a virtual environment of its own.
+    ("rllib_predator_prey.py", ["--iterations", "1", "--batch", "500", "--episodes", "1"], "RLlib PPO after 500 agent steps:",
+     "ray.rllib"),
 ]
 
 

@@ -3,7 +3,8 @@
 ``backend="local"`` runs the jobs in joblib's process backend (loky) with ``workers``
 processes; ``"dask"`` sends them to a ``dask.distributed`` scheduler at ``address`` (joblib's
 Dask backend; without an address, a local cluster of ``workers`` processes); ``"ray"`` to a
-Ray cluster (``ray.util.joblib``; ``address`` as ``ray.init`` takes it). Every job carries
+Ray cluster (as Ray tasks of one CPU each, at most ``workers`` at a time; ``address`` as
+``ray.init`` takes it: joblib's Ray backend cannot hand results back as they finish). Every job carries
 everything it draws from (a run's protocol and seed), never the worker or the order it runs
 in, so the results are the same on any backend and any worker count.
 """
@@ -71,14 +72,11 @@ def _backend(backend: str, address: str | None, workers: int | None):
     elif backend == "ray":
         try:
             import ray
-            from ray.util.joblib import register_ray
         except ImportError:
             raise ImportError("the Ray backend needs Ray: pip install 'ray[default]'") from None
         ray.init(address=address, ignore_reinit_error=True)
-        register_ray()
         try:
-            with joblib.parallel_config(backend="ray", n_jobs=workers or -1):
-                yield
+            yield
         finally:
             ray.shutdown()
     else:
@@ -108,7 +106,10 @@ def run_jobs(
                 outcomes = (call(function, i, args) for i, args in enumerate(jobs))
             else:
                 cwd = os.getcwd()
-                outcomes = Parallel(return_as="generator_unordered")(delayed(call)(function, i, args, cwd) for i, args in enumerate(jobs))
+                if backend == "ray":
+                    outcomes = _ray_outcomes(call, function, jobs, cwd, workers)
+                else:
+                    outcomes = Parallel(return_as="generator_unordered")(delayed(call)(function, i, args, cwd) for i, args in enumerate(jobs))
             for index, result in outcomes:
                 if isinstance(result, Failure):
                     failed += 1
@@ -116,3 +117,19 @@ def run_jobs(
                 results[index] = result
                 bar.update()
     return results
+
+
+def _ray_outcomes(call: Callable, function: Callable, jobs: list[tuple], cwd: str, workers: int | None):
+    """``call(function, i, job, cwd)`` for every job as Ray tasks, at most ``workers`` in flight
+    (all when None), yielding each outcome as it finishes."""
+    import ray
+
+    task = ray.remote(num_cpus=1)(call)
+    queue = list(enumerate(jobs))[::-1]
+    pending: list = []
+    while queue or pending:
+        while queue and (workers is None or len(pending) < workers):
+            index, args = queue.pop()
+            pending.append(task.remote(function, index, args, cwd))
+        done, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(done[0])
