@@ -78,12 +78,15 @@ class _Block:
 
     def _write(self, results: list[tuple]) -> None:
         """Each environment's (observation, reward, terminated, truncated, info), into its row."""
-        a, rows = self.buffers.arrays, self.rows
-        observations, rewards, terminated, truncated, infos = zip(*results)
-        a["observation"][rows] = observations
-        a["reward"][rows], a["terminated"][rows], a["truncated"][rows] = rewards, terminated, truncated
-        for key in self.info_keys:
-            a["info." + key][rows] = [info[key] for info in infos]
+        a = self.buffers.arrays
+        # Row by row: numpy builds no array from a list of results (that cost 50 us per env).
+        fields = a["observation"], a["reward"], a["terminated"], a["truncated"]
+        info_fields = [(key, a["info." + key]) for key in self.info_keys]
+        for row, (*values, info) in zip(self.rows, results):
+            for array, value in zip(fields, values):
+                array[row] = value
+            for key, array in info_fields:
+                array[row] = info[key]
 
     def reset(self, seeds: list[int | None]) -> None:
         results = []

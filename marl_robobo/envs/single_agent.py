@@ -131,7 +131,10 @@ class RoboboTaskEnv(gym.Env):
             raise ResetNeeded("call reset() before step()")
         if self._done:
             raise ResetNeeded("the episode has ended (terminated or truncated); call reset() before stepping again")
-        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
+        # A plain int in range is checked here: Space.contains costs a tenth of a step.
+        if not (type(action) is int and 0 <= action < self.action_space.n) and (
+            isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action)
+        ):
             raise ValueError(f"action must be an integer in 0..{self.action_space.n - 1}, got {action!r}")
         act = self.task.actions[int(action)]
         x0, y0, heading = self.world.poses[0]
