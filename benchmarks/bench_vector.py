@@ -6,9 +6,10 @@ PettingZoo vector env (``pettingzoo_env_to_vec_env_v1`` and ``concat_vec_envs_v1
 process and on k processes), one learning predator per world against the scripted wanderer.
 
 Run: ``python benchmarks/bench_vector.py`` (``--workers 2`` on a 2-core machine). Every
-vectorizer steps the same number of environments with random actions; the figure is env-steps
-(one step of one environment) per wall second, best of the repeats, and the cost per step in
-microseconds of wall time. The target: the native env on k workers reaches >= 0.8 x k times
+vectorizer steps the same number of environments with random actions; the figures are
+env-steps (one step of one environment) per wall second, the median and the best of the
+repeats, the cost per step in microseconds of wall time, and the median ratio to one env
+measured in the same repeat. The target: the native env on k workers reaches >= 0.8 x k times
 the single env's rate.
 """
 
@@ -95,34 +96,40 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=6000, help="env-steps per measurement")
     parser.add_argument("--envs", type=int, default=16, help="environments per vectorizer")
     parser.add_argument("--workers", type=int, default=2, help="the most worker processes")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    one = max(single_rate(args.steps) for _ in range(args.repeats))
-    print(f"Foraging, normalized features, random actions; {args.envs} environments per vectorizer, best of {args.repeats}")
-    print(f"{'vectorizer':<38} {'env-steps/s':>12} {'us/step':>9} {'x one env':>10}")
-    print(f"{'one env, in process':<38} {one:>12,.0f} {1e6 / one:>9.1f} {1.0:>10.2f}")
+    print(f"{args.envs} environments per vectorizer, random actions; {args.repeats} repeats, every vectorizer measured in "
+          "each beside one env in process (the machine is shared: a slow spell hits them alike)")  # fmt: skip
     rows = [(f"marl_robobo.vector, {w} worker{'s' if w > 1 else ''}", lambda w=w: RoboboVectorEnv("foraging", args.envs, w, observation="normalized"))
             for w in range(1, args.workers + 1)]  # fmt: skip
     rows += [("gymnasium SyncVectorEnv", lambda: gym_envs("sync", args.envs)),
              (f"gymnasium AsyncVectorEnv ({args.envs} procs)", lambda: gym_envs("async", args.envs)),
              (f"gymnasium AsyncVectorEnv ({args.workers} procs)", lambda: gym_envs("async", args.workers))]  # fmt: skip
-    measure(rows, one, args)
-    one = max(single_chase_rate(args.steps) for _ in range(args.repeats))
-    print(f"\nPredator-prey, the predator's normalized features, random actions; {args.envs} worlds per vectorizer")
-    print(f"{'one env, in process':<38} {one:>12,.0f} {1e6 / one:>9.1f} {1.0:>10.2f}")
+    measure("Foraging, normalized features", single_rate, rows, args)
     rows = [(f"marl_robobo ChaseVectorEnv, {w} worker{'s' if w > 1 else ''}", lambda w=w: _Chase(args.envs, w))
             for w in range(1, args.workers + 1)]  # fmt: skip
     rows += [("supersuit, in process", lambda: supersuit_chase(args.envs, 0)),
              (f"supersuit, {args.workers} procs", lambda: supersuit_chase(args.envs, args.workers))]  # fmt: skip
-    measure(rows, one, args)
+    measure("Predator-prey, the predator's normalized features (the wanderer scripted)", single_chase_rate, rows, args)
 
 
-def measure(rows, one: float, args) -> None:
-    for label, make in rows:
-        envs = make()
-        rate = max(vector_rate(envs, args.steps) for _ in range(args.repeats))
+def measure(title: str, single, rows, args) -> None:
+    """Each repeat measures one env in process, then every vectorizer; the ratio is the median
+    of each repeat's vectorizer rate over that repeat's one-env rate."""
+    made = [(label, make()) for label, make in rows]
+    one, rates = [], {label: [] for label, _ in made}
+    for _ in range(args.repeats):
+        one.append(single(args.steps))
+        for label, envs in made:
+            rates[label].append(vector_rate(envs, args.steps))
+    for _, envs in made:
         envs.close()
-        print(f"{label:<38} {rate:>12,.0f} {1e6 / rate:>9.1f} {rate / one:>10.2f}")
+    print(f"\n{title}")
+    print(f"{'vectorizer':<38} {'median steps/s':>14} {'best':>9} {'us/step':>9} {'x one env':>10}")
+    print(f"{'one env, in process':<38} {np.median(one):>14,.0f} {max(one):>9,.0f} {1e6 / np.median(one):>9.1f} {1.0:>10.2f}")
+    for label, values in rates.items():
+        ratio = np.median(np.asarray(values) / np.asarray(one))
+        print(f"{label:<38} {np.median(values):>14,.0f} {max(values):>9,.0f} {1e6 / np.median(values):>9.1f} {ratio:>10.2f}")
 
 
 if __name__ == "__main__":

@@ -123,19 +123,26 @@ class _ChaseBlock(_Block):
     def __init__(self, make, rows: list[int], buffers: _Buffers, info_keys: dict[str, list[str]]):
         super().__init__(make, rows, buffers, info_keys)
         self.agents = list(self.envs[0].possible_agents)
+        self._by_agent = {agent: self._fields(agent) for agent in self.agents}  # the buffers each agent writes
+
+    def _fields(self, agent: str) -> tuple:
+        a = self.buffers.arrays
+        return (a[f"{agent}.reward"], a[f"{agent}.active"], a[f"{agent}.observation"], a[f"{agent}.terminated"],
+                a[f"{agent}.truncated"], [(key, a[f"{agent}.info.{key}"]) for key in self.info_keys[agent]])  # fmt: skip
 
     def _write_env(self, row: int, env, observations: dict, rewards: dict, terminated: dict, truncated: dict, infos: dict) -> None:
-        a = self.buffers.arrays
         for agent in self.agents:
-            a[f"{agent}.reward"][row] = rewards.get(agent, 0.0)
-            a[f"{agent}.active"][row] = agent in env.agents
+            reward, active, observation, term, trunc, info_fields = self._by_agent[agent]
+            reward[row] = rewards.get(agent, 0.0)
+            active[row] = agent in env.agents
             if agent not in observations:
                 continue
-            a[f"{agent}.observation"][row] = observations[agent]
-            a[f"{agent}.terminated"][row], a[f"{agent}.truncated"][row] = terminated.get(agent, False), truncated.get(agent, False)
-            for key in self.info_keys[agent]:
-                a[f"{agent}.info.{key}"][row] = infos[agent][key]
-        a["state"][row] = env.state()
+            observation[row] = observations[agent]
+            term[row], trunc[row] = terminated.get(agent, False), truncated.get(agent, False)
+            info = infos[agent]
+            for key, array in info_fields:
+                array[row] = info[key]
+        self.buffers.arrays["state"][row] = env.state()
 
     def _reset_env(self, row: int, env, seed) -> None:
         observations, infos = env.reset(seed=seed)
