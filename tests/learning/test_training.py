@@ -1,5 +1,6 @@
 """Protocols and the training loop: the paper's schedules, resuming, the run directory."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -85,7 +86,12 @@ def test_predator_prey_resume_keeps_every_agents_table(tmp_path):
 def test_every_builtin_protocol_loads_and_trains(name, tmp_path):
     protocol = load_protocol(name)
     assert protocol.description and protocol.evaluation.scenarios
-    metrics = train(protocol.scaled(epochs=1, steps=10), seed=0, out_dir=tmp_path, progress=False)
+    small = protocol.scaled(epochs=1, steps=10)
+    # Refinement kept, on a smaller scale: every rollout on a generated map draws a fresh map.
+    refine = small.refine
+    small = dataclasses.replace(small, refine=dataclasses.replace(refine, restarts=min(refine.restarts, 2), rounds=min(refine.rounds, 1),
+                                                                  starts=min(refine.starts, 2)))  # fmt: skip
+    metrics = train(small, seed=0, out_dir=tmp_path, progress=False)
     assert len(metrics) >= len(protocol.stages)
 
 
