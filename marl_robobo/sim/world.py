@@ -178,10 +178,11 @@ class World:
             self._shape_robot[robot.shape] = i
             self.robots.append(robot)
         scene.finish([COLOURS[r.colour] for r in sc.robots], geometry.ROBOT_HEIGHT, geometry.ROBOT_CORNERS)
-        cam = self.reality.camera
-        if cam.changes_colours:  # the phone's colour rendering: every surface in its colours
-            scene.obj_colour = cam.adjust_colours(scene.obj_colour)
-        self.camera.recolour(cam.adjust_colours if cam.changes_colours else None)
+        # The phone's colour rendering: every surface, the floor and the sky in its colours.
+        adjust = self.reality.camera.adjust_colours if self.reality.camera.changes_colours else None
+        if adjust is not None:
+            scene.obj_colour = adjust(scene.obj_colour)
+        self.camera.recolour(adjust)
         self._pose_buffer = np.empty((len(self.robots), 3))
 
         # Touches are counted as they begin and end, so that no Python runs while a contact
