@@ -65,12 +65,13 @@ def draw_reality(world, task, profile: RealityProfile, ranges: RealityRanges, rn
     return task, drawn
 
 
-def controller_record(actions, ir: IRStates, blobs=None, detector=None) -> dict:
+def controller_record(actions, ir: IRStates, blobs=None, detector=None, target: dict | None = None) -> dict:
     """What a script without this library needs to run a table: each action's wheel commands
     (and whether it spins in place half of the time), and the perception settings: the IR
     groups, priority and threshold (in simulated-response units, a distance: see
     :mod:`marl_robobo.tasks.perception` for the hardware curve's conversion), the blob settings
-    and colour thresholds."""
+    and colour thresholds, and the target states' options (``target``: which outranks which,
+    how long "last seen" lasts)."""
     keep = ("threshold", "priority", *IRStates.GROUPS)
     record = {
         "actions": {a.name: {"left": a.left, "right": a.right, "spin": a.spin} for a in actions},
@@ -81,6 +82,8 @@ def controller_record(actions, ir: IRStates, blobs=None, detector=None) -> dict:
         record["blobs"] = dataclasses.asdict(blobs)
     if detector is not None:
         record["colours"] = {t.name: dataclasses.asdict(t) for t in detector.thresholds}
+    if target is not None:
+        record["target"] = target
     return record
 
 

@@ -181,7 +181,9 @@ class RoboboTaskEnv(gym.Env):
 
     def controller_record(self) -> dict:
         """Each action's wheel commands and the perception settings, for the table's file."""
-        return controller_record(self.task.actions, self.task.ir, getattr(self.task, "blobs", None), self.detector)
+        task = self.task
+        target = {"priority": task.priority, "last_seen_steps": task.last_seen_steps} if task.needs_camera else None
+        return controller_record(task.actions, task.ir, getattr(task, "blobs", None), self.detector, target)
 
 
 class ObstacleAvoidanceEnv(RoboboTaskEnv):
@@ -339,7 +341,11 @@ class ForagingEnv(RoboboTaskEnv):
     visible target wins over an obstacle (the paper's table); with
     ``target_priority="obstacle_ahead"`` an obstacle close ahead (front, front-left or
     front-right) wins over it, so that food seen beyond a wall does not hide the wall. Obstacles come from the IR sensors as in
-    task 1 (front, left, right only). "Last seen" remembers the side of the last sighting.
+    task 1 (front, left, right only). "Last seen" remembers the side of the last sighting:
+    until the next one by default, so that "nothing" is only met before the first; with
+    ``last_seen_steps=k``, for k steps, and then the robot is in "nothing" again, where a
+    table can learn to drive off and look elsewhere (among obstacles, turning on the spot
+    towards food that went out of view does not find food hidden behind them).
 
     ``features``: ``Box(0, high, (12,), float32)``: the eight IR readings, then whether a
     green blob is seen, its centroid x and y (shares of the frame) and its area share.
@@ -359,7 +365,7 @@ class ForagingEnv(RoboboTaskEnv):
 
     ## Arguments
     ``scenario`` (default ``"foraging"``), ``observation``, ``max_steps``, ``ir_threshold``,
-    ``food_reward``, ``close_area``, ``target_priority``, ``render_mode``, ``reality`` and
+    ``food_reward``, ``close_area``, ``target_priority``, ``last_seen_steps``, ``render_mode``, ``reality`` and
     ``reality_ranges`` (as in :class:`ObstacleAvoidanceEnv`).
     """
 
@@ -372,16 +378,20 @@ class ForagingEnv(RoboboTaskEnv):
         food_reward: float = 0.0,
         close_area: float = 0.02,
         target_priority: str = "target",
+        last_seen_steps: int | None = None,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if last_seen_steps is not None and (isinstance(last_seen_steps, bool) or not isinstance(last_seen_steps, int) or last_seen_steps < 1):
+            raise ValueError(f"last_seen_steps must be a whole number of steps >= 1 (or None: until the next sighting, the default), got {last_seen_steps!r}")
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
         if target_priority not in ("target", "obstacle_ahead"):
             raise ValueError(f"target_priority must be 'target' (the paper's) or 'obstacle_ahead', got {target_priority!r}")
         reality = load_reality(reality)
         ir = ir_states(reality.scenario_for(sc), ir_threshold)
-        task = Foraging(ir=ir, blobs=BlobStates(close_area=close_area), food_reward=food_reward, priority=target_priority)
+        task = Foraging(ir=ir, blobs=BlobStates(close_area=close_area), food_reward=food_reward, priority=target_priority,
+                       last_seen_steps=last_seen_steps)  # fmt: skip
         super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

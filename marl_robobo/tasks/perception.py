@@ -161,7 +161,7 @@ class BlobStates:
 
 
 def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Blob | None, memory: dict,
-                 priority: str = "target") -> int:  # fmt: skip
+                 priority: str = "target", last_seen_steps: int | None = None) -> int:  # fmt: skip
     """The 12-state table shared by foraging and predator-prey, as an index:
 
     0-2 target far left/centre/right, 3-5 target close left/centre/right, 6-8 object
@@ -169,21 +169,27 @@ def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Bl
     over an obstacle (the paper's table, ``priority="target"``); with
     ``priority="obstacle_ahead"`` an obstacle close ahead (front, front-left or front-right)
     wins over a target in view, so that a robot pressed against a wall with food beyond it is
-    told about the wall. ``memory`` keeps the side of the last sighting between steps.
+    told about the wall. ``memory`` keeps the side of the last sighting between steps, and how
+    many steps ago it was. The paper does not say how long "last seen" lasts: by default it
+    lasts until the next sighting, so "nothing" is only met before the first one; with
+    ``last_seen_steps=k`` it lasts k steps, and after that the robot is in "nothing" again,
+    where a table can learn to go and look elsewhere rather than turn on the spot.
     """
-    if blob is not None and priority == "obstacle_ahead":
-        ahead = ir.classify(readings)
-        if ahead in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
-            memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
-            return 6 + (int(ahead) - 1)
     if blob is not None:
-        memory["last_seen"] = Side.LEFT if blob.x < 0.5 else Side.RIGHT
+        memory["last_seen"], memory["since"] = (Side.LEFT if blob.x < 0.5 else Side.RIGHT), 0
+        if priority == "obstacle_ahead":
+            ahead = ir.classify(readings)
+            if ahead in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
+                return 6 + (int(ahead) - 1)
         return (3 if blobs.close(blob) else 0) + int(blobs.side(blob))
+    memory["since"] = memory.get("since", 0) + 1
     obstacle = ir.classify(readings)
     if obstacle in (Obstacle.FRONT, Obstacle.LEFT, Obstacle.RIGHT):
         return 6 + (int(obstacle) - 1)
     last = memory.get("last_seen")
-    return 11 if last is None else 9 if last == Side.LEFT else 10
+    if last is None or (last_seen_steps is not None and memory["since"] > last_seen_steps):
+        return 11
+    return 9 if last == Side.LEFT else 10
 
 
 def target_states(target: str) -> tuple[str, ...]:

@@ -142,6 +142,7 @@ class Foraging:
     blobs: BlobStates = BlobStates()
     food_reward: float = 0.0
     priority: str = "target"  # or "obstacle_ahead": an obstacle ahead (front, front-left or -right) outranks food in view
+    last_seen_steps: int | None = None  # steps "last seen" lasts after food leaves view (None: until the next sighting)
     colour: str = "green"
     name: str = "foraging"
     states: tuple[str, ...] = FORAGING_STATES
@@ -150,7 +151,7 @@ class Foraging:
     needs_camera: bool = True
 
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
-        return target_state(self.ir, self.blobs, readings, blob, memory, self.priority)
+        return target_state(self.ir, self.blobs, readings, blob, memory, self.priority, self.last_seen_steps)
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}

@@ -94,6 +94,9 @@ def test_bad_arguments_are_clear_errors():
         ObstacleAvoidanceEnv(observation="pixels")
     with pytest.raises(ValueError, match="needs food"):
         ForagingEnv(scenario="oa_walls")
+    for bad in (0, 2.5, True, "15"):
+        with pytest.raises(ValueError, match="last_seen_steps must be a whole number of steps >= 1"):
+            ForagingEnv(last_seen_steps=bad)
     env = ObstacleAvoidanceEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):

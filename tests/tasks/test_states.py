@@ -84,11 +84,11 @@ def test_unknown_sensor_names_are_refused():
         IRStates(front=("Nose",))
 
 
-def foraging_state(make_scenario, x: float, y: float, memory: dict | None = None, radius: float = 0.03) -> str:
+def foraging_state(make_scenario, x: float, y: float, memory: dict | None = None, radius: float = 0.03, task=None) -> str:
     food = f'[[cylinders]]\nx = {x}\ny = {y}\nradius = {radius}\nheight = 0.06\ncolour = "green"\n'
     world = World(make_scenario(food + "[camera]\ntilt_deg = 10\n"), seed=0)
     world.reset()
-    task = Foraging()
+    task = Foraging() if task is None else task
     blob = world.blobs(0, BlobDetector(("green",)))["green"]
     return task.states[task.state(world.ir().readings[0], blob, {} if memory is None else memory)]
 
@@ -113,6 +113,20 @@ def test_foraging_remembers_where_the_target_was_last_seen(make_scenario):
     assert foraging_state(make_scenario, 1.8, 1.35, memory) == "target_far_left"
     assert foraging_state(make_scenario, 0.3, 1.0, memory) == "nothing_last_seen_left"  # behind the robot now
     assert foraging_state(make_scenario, 0.3, 1.0) == "nothing"
+
+
+def test_last_seen_can_expire_after_a_number_of_steps(make_scenario):
+    """By default "last seen" lasts until the next sighting; with ``last_seen_steps=k`` it lasts
+    k steps without the target in view, and then the robot is in "nothing"."""
+    memory, forever = {}, {}
+    task = Foraging(last_seen_steps=3)
+    assert foraging_state(make_scenario, 1.8, 1.35, memory, task=task) == "target_far_left"
+    assert foraging_state(make_scenario, 1.8, 0.65, forever) == "target_far_right"
+    behind = [foraging_state(make_scenario, 0.3, 1.0, memory, task=task) for _ in range(5)]
+    assert behind == ["nothing_last_seen_left"] * 3 + ["nothing"] * 2
+    assert [foraging_state(make_scenario, 0.3, 1.0, forever) for _ in range(5)] == ["nothing_last_seen_right"] * 5
+    assert foraging_state(make_scenario, 1.8, 0.65, memory, task=task) == "target_far_right"  # a sighting starts it again
+    assert foraging_state(make_scenario, 0.3, 1.0, memory, task=task) == "nothing_last_seen_right"
 
 
 def test_foraging_object_states_come_from_the_ir(make_scenario):
