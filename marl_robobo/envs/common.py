@@ -65,6 +65,12 @@ def draw_reality(world, task, profile: RealityProfile, ranges: RealityRanges, rn
     return task, drawn
 
 
+def check_last_seen_steps(value) -> None:
+    """``last_seen_steps``, how long "last seen" lasts (see :func:`~marl_robobo.tasks.perception.target_state`)."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+        raise ValueError(f"last_seen_steps must be a whole number of steps >= 1 (or None: until the next sighting, the default), got {value!r}")
+
+
 def controller_record(actions, ir: IRStates, blobs=None, detector=None, target: dict | None = None) -> dict:
     """What a script without this library needs to run a table: each action's wheel commands
     (and whether it spins in place half of the time), and the perception settings: the IR

@@ -21,6 +21,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
 from marl_robobo.envs.common import (
+    check_last_seen_steps,
     check_modes,
     close_viewer,
     controller_record,
@@ -112,7 +113,9 @@ class PredatorPreyEnv(ParallelEnv):
     ## Arguments
     ``scenario`` (default ``"predator_prey"``), ``observation``, ``max_cycles``,
     ``capture_reward``, ``collision_reward``, ``obstacle_reward``, ``prey_rewards``,
-    ``ir_threshold``, ``close_area``, ``render_mode``, ``reality`` (a reality profile, every robot
+    ``ir_threshold``, ``close_area``, ``last_seen_steps`` (how many steps "last seen" lasts after
+    the target leaves view, for every robot; by default until the next sighting, as in
+    :class:`~marl_robobo.envs.ForagingEnv`), ``render_mode``, ``reality`` (a reality profile, every robot
     under it) and ``reality_ranges`` (domain randomization, one draw per episode, in
     ``describe(agent)["reality"]``), as in the single-robot environments. ``render_mode``
     ``"rgb_array"`` returns the top-down view with the camera frames; ``"human"`` shows it in a
@@ -132,6 +135,7 @@ class PredatorPreyEnv(ParallelEnv):
         prey_rewards: PreyRewards = PreyRewards(),
         ir_threshold: float | None = None,
         close_area: float = 0.02,
+        last_seen_steps: int | None = None,
         render_mode: str | None = None,
         render_size: int = 360,
         reality=None,
@@ -143,10 +147,11 @@ class PredatorPreyEnv(ParallelEnv):
         roles = [r.role for r in self.scenario.robots]
         if roles.count("predator") < 1 or roles.count("prey") < 1:
             raise ValueError(f"{self.scenario.source}: predator-prey needs robots of role 'predator' and 'prey', got {roles}")
+        check_last_seen_steps(last_seen_steps)
         self.task = Chase(
             ir=ir_states(self.reality.scenario_for(self.scenario), ir_threshold), blobs=BlobStates(close_area=close_area),
             prey_rewards=prey_rewards, capture_reward=capture_reward,
-            collision_reward=collision_reward, obstacle_reward=obstacle_reward,
+            collision_reward=collision_reward, obstacle_reward=obstacle_reward, last_seen_steps=last_seen_steps,
         )  # fmt: skip
         if max_cycles < 1:
             raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
@@ -206,7 +211,7 @@ class PredatorPreyEnv(ParallelEnv):
         sensed = []
         for i, detector in enumerate(self._detector_of):
             (blob,) = detector.detect(frames[i]).values()
-            sensed.append((readings[i], blob, target_state(ir, blobs, readings[i], blob, memory[i])))
+            sensed.append((readings[i], blob, target_state(ir, blobs, readings[i], blob, memory[i], last_seen_steps=self.task.last_seen_steps)))
         return sensed
 
     def _observation(self, agent: str, readings, blob, state: int):
@@ -222,7 +227,8 @@ class PredatorPreyEnv(ParallelEnv):
     def controller_record(self, agent: str) -> dict:
         """An agent's action wheel commands and perception settings, for its table's file."""
         robot = self.robot_of[agent]
-        return controller_record(self.task.actions, self.task.ir, self.task.blobs, self._detector_of[robot])
+        target = {"priority": "target", "last_seen_steps": self.task.last_seen_steps}
+        return controller_record(self.task.actions, self.task.ir, self.task.blobs, self._detector_of[robot], target)
 
     def _state_names(self, robot: int):
         return self.task.predator_states if self._role(robot) == "predator" else self.task.prey_states

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from marl_robobo.envs.common import (
+    check_last_seen_steps,
     check_modes,
     close_viewer,
     controller_record,
@@ -384,8 +385,7 @@ class ForagingEnv(RoboboTaskEnv):
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        if last_seen_steps is not None and (isinstance(last_seen_steps, bool) or not isinstance(last_seen_steps, int) or last_seen_steps < 1):
-            raise ValueError(f"last_seen_steps must be a whole number of steps >= 1 (or None: until the next sighting, the default), got {last_seen_steps!r}")
+        check_last_seen_steps(last_seen_steps)
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
         if target_priority not in ("target", "obstacle_ahead"):

@@ -47,6 +47,7 @@ class Chase:
     capture_reward: float = 0.0
     collision_reward: float = 0.0
     obstacle_reward: float = 0.0
+    last_seen_steps: int | None = None  # steps "last seen" lasts after the target leaves view (None: until the next sighting)
     name: str = "predator_prey"
     predator_states: tuple[str, ...] = PREDATOR_STATES
     prey_states: tuple[str, ...] = PREY_STATES

@@ -174,6 +174,29 @@ def test_bad_actions_and_scenarios_are_clear_errors():
         env.step({})
     with pytest.raises(ValueError, match="role 'predator' and 'prey'"):
         predator_prey_v0.parallel_env(scenario="oa_walls")
+    with pytest.raises(ValueError, match="last_seen_steps must be a whole number of steps >= 1"):
+        predator_prey_v0.parallel_env(last_seen_steps=0)
+
+
+def test_last_seen_steps_reaches_every_robot_of_the_chase():
+    """The option is the foraging one (its states are tested there): with it, a predator that
+    lost the prey is in "nothing" again after k steps, never without it."""
+    def states(**options):
+        env = predator_prey_v0.parallel_env(scenario="gen_chase", **options)
+        observations, _ = env.reset(seed=1)
+        seen, rng = [], np.random.default_rng(0)
+        for _ in range(300):
+            observations, *_ = env.step({a: int(rng.integers(6)) for a in env.agents})
+            if not env.agents:
+                break
+            seen += [env.unwrapped.task.predator_states[int(observations["predator_0"])]]
+        return seen, env.unwrapped.controller_record("predator_0")["target"]
+
+    paper, paper_record = states()
+    expiring, record = states(last_seen_steps=3)
+    first = next(i for i, s in enumerate(paper) if s.startswith("prey"))
+    assert "nothing" not in paper[first:] and "nothing" in expiring[first:]
+    assert paper_record["last_seen_steps"] is None and record["last_seen_steps"] == 3
 
 
 def test_tiny_cotraining_run_through_the_cli(tmp_path):
