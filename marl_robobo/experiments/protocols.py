@@ -124,11 +124,12 @@ class Protocol:
 
     def scaled(self, epochs: int | None = None, steps: int | None = None) -> "Protocol":
         """The same protocol with every stage cut to ``epochs`` epochs of ``steps`` steps (and
-        the refinement's rollouts to ``steps`` steps)."""
+        the refinement's rollouts, its polish's too, to ``steps`` steps)."""
         stages = tuple(
             dataclasses.replace(s, epochs=epochs or s.epochs, steps=steps or s.steps) for s in self.stages
         )
-        refine = dataclasses.replace(self.refine, steps=steps or self.refine.steps)
+        polish = dataclasses.replace(self.refine.polish, steps=steps or self.refine.polish.steps)
+        refine = dataclasses.replace(self.refine, steps=steps or self.refine.steps, polish=polish)
         return dataclasses.replace(self, stages=stages, refine=refine)
 
 
@@ -169,7 +170,9 @@ def check_protocol(protocol: Protocol) -> None:
     if not protocol.stages:
         raise ScenarioError(source, "stages", "at least one stage")
     for where, name in [(f"stages[{i}].scenario", s.scenario) for i, s in enumerate(protocol.stages)] + \
-            [(f"evaluation.scenarios[{i}]", n) for i, n in enumerate(protocol.evaluation.scenarios)]:  # fmt: skip
+            [(f"evaluation.scenarios[{i}]", n) for i, n in enumerate(protocol.evaluation.scenarios)] + \
+            [(f"refine.scenarios[{i}]", n) for i, n in enumerate(protocol.refine.scenarios)] + \
+            [(f"refine.polish.scenarios[{i}]", n) for i, n in enumerate(protocol.refine.polish.scenarios)]:  # fmt: skip
         try:
             load_scenario(name)
         except (KeyError, FileNotFoundError) as err:
@@ -182,6 +185,10 @@ def check_protocol(protocol: Protocol) -> None:
         raise ScenarioError(source, "learning.gamma", "a discount in [0, 1]", gamma)
     if protocol.refine.active and protocol.task == "predator_prey":
         raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
+    for key, spec in (("refine", protocol.refine), ("refine.polish", protocol.refine.polish)):
+        if spec.foraging_measure != RefineSpec.foraging_measure and protocol.task != "foraging":
+            raise ScenarioError(source, f"{key}.foraging_measure", "the default (food_per_step): the measure is for foraging protocols",
+                                spec.foraging_measure)  # fmt: skip
     try:
         load_reality(protocol.randomization.profile)
     except (KeyError, FileNotFoundError) as err:
@@ -190,7 +197,8 @@ def check_protocol(protocol: Protocol) -> None:
     RealityRanges.parse(protocol.randomization.ranges, source, "randomization.ranges")
     check_env_options(protocol.task, protocol.env, source)
     # the values, and the scenarios' fit to the task, as the environment checks them
-    for scenario in dict.fromkeys([*(s.scenario for s in protocol.stages), *protocol.evaluation.scenarios]):
+    for scenario in dict.fromkeys([*(s.scenario for s in protocol.stages), *protocol.evaluation.scenarios, *protocol.refine.scenarios,
+                                   *protocol.refine.polish.scenarios]):
         try:
             make_env(protocol, scenario, 1).close()
         except (ValueError, KeyError) as err:

@@ -21,13 +21,16 @@ protocol's ``[refine]`` table turns this on:
    or none is left; the best improved policy is kept. A safe shuttler is a local optimum that
    the climb seldom leaves, while a restart that crashes often can be a few actions from a
    good policy. Climbing from every restart regardless picks, among more candidates, the one
-   luckiest on the scoring start poses, which is less safe on others.
+   luckiest on the scoring start poses, which is less safe on others;
+4. with ``[refine.polish]`` rounds (:class:`PolishSpec`), the kept policy climbs once more,
+   scored on longer rollouts from start poses of its own.
 
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
-it covers, for foraging, the food it eats per step; as a multiple of what a random walk reaches
-on the same map from the same start, minus ``crash_cost`` per crash; averaged over ``starts``
-episodes of ``steps`` steps on each of the stages' maps, from the same start poses (and food)
-for every policy. The refined table's row for each state holds the six scores of the last time
+it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
+how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`); as a
+multiple of what a random walk reaches on the same maps from the same starts, minus
+``crash_cost`` per crash; over ``starts`` episodes of ``steps`` steps on each of the stages'
+maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy. The refined table's row for each state holds the six scores of the last time
 that state was compared, so its greedy policy is the refined one and a real-robot script reads
 it as any Q-table. (A state the rollouts never reach scores the same for all six; it keeps its
 action, a float step above the others.)
@@ -38,12 +41,29 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from marl_robobo.learning import QTable
 from marl_robobo.learning.qtable import write_json_atomic
+
+
+@dataclass(frozen=True)
+class PolishSpec:
+    """A last climb of the refined policy (``rounds`` of coordinate ascent, none by default),
+    scored on rollouts of its own: other start poses (and maps), and as many and as long as
+    the evaluation's. The restarts' climbs compare many policies and score them cheaply; this
+    one compares a few dozen, and a longer scoring ranks them closer to how they fare on maps
+    never seen."""
+
+    rounds: int = field(default=0, metadata={"min": 0, "strict": False})
+    starts: int = field(default=16, metadata={"min": 0, "strict": True})
+    steps: int = field(default=1000, metadata={"min": 0, "strict": True})
+    crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})
+    scenarios: tuple[str, ...] = ()
+    foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
 
 
 @dataclass(frozen=True)
@@ -54,10 +74,13 @@ class RefineSpec:
     steps: int = field(default=500, metadata={"min": 0, "strict": True})
     crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})  # in units of a random walk's measure
     target: float = 1.0  # a climb scoring less sends the next-best restart climbing
+    scenarios: tuple[str, ...] = ()  # the maps the rollouts score on (none named: every stage's)
+    foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
+    polish: PolishSpec = PolishSpec()
 
     @property
     def active(self) -> bool:
-        return self.restarts > 1 or self.rounds > 0
+        return self.restarts > 1 or self.rounds > 0 or self.polish.rounds > 0
 
 
 class PolicyScorer:
@@ -65,11 +88,21 @@ class PolicyScorer:
 
     What an episode measures is the task's aim: in foraging, the food eaten per step (an
     episode ends when all is eaten, so eating fast scores more); otherwise the share of the
-    free cells covered.
+    free cells covered. A policy's score on a map is its mean measure over the starts as a
+    multiple of a random walk's, less ``crash_cost`` times its mean crashes per episode.
+
+    With ``foraging_measure="steps_to_all_food"`` an episode measures the steps to eat all
+    the food instead, an unfinished one extrapolated at its own rate (``steps * count /
+    eaten``, one item counted when it ate none), and the score is a random walk's mean over
+    the starts divided by the policy's. A mean of times weighs the slow episodes, where the
+    mean of rates weighs the fast ones: it favours the policy that finishes everywhere over
+    the one that eats the easy food quickest, which is what a held-out rate of finished
+    episodes asks for.
     """
 
-    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float):
+    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, foraging_measure: str = "food_per_step"):
         self.envs, self.start_seeds, self.steps, self.crash_cost = envs, start_seeds, steps, crash_cost
+        self.by_time = foraging_measure == "steps_to_all_food"
         self.scores: dict[tuple[int, ...], float] = {}
         # what a random walk reaches on each map from the same starts (at least one cell, or one
         # item in the whole episode): the unit of the measure
@@ -78,11 +111,24 @@ class PolicyScorer:
     def __call__(self, policy) -> float:
         key = tuple(int(a) for a in policy)
         if key not in self.scores:
-            episodes = [(unit, self._episode(env, s, key)) for env, unit in zip(self.envs, self.random_unit) for s in self.start_seeds]
-            self.scores[key] = float(np.mean([measure / unit - self.crash_cost * crashes for unit, (measure, crashes) in episodes]))
+            if not self.by_time:
+                episodes = [(unit, self._episode(env, s, key)) for env, unit in zip(self.envs, self.random_unit) for s in self.start_seeds]
+                self.scores[key] = float(np.mean([measure / unit - self.crash_cost * crashes for unit, (measure, crashes) in episodes]))
+            else:
+                per_map = []
+                for env, unit in zip(self.envs, self.random_unit):
+                    measures, crashes = np.array([self._episode(env, s, key) for s in self.start_seeds]).T
+                    ratio = unit / measures.mean() if self._timed(env) else measures.mean() / unit
+                    per_map.append(ratio - self.crash_cost * crashes.mean())
+                self.scores[key] = float(np.mean(per_map))
         return self.scores[key]
 
+    def _timed(self, env) -> bool:
+        return self.by_time and bool(env.scenario.food.count)
+
     def _least(self, env) -> float:
+        if self._timed(env):
+            return 0.0  # a time: a random walk's is at least a step
         return 1 / self.steps if env.scenario.food.count else 1 / env.coverage.free.sum()
 
     def _episode(self, env, seed: int, policy: tuple[int, ...] | None) -> tuple[float, int]:
@@ -97,6 +143,9 @@ class PolicyScorer:
             eaten += info.get("food_eaten", 0)
             if terminated or truncated:
                 break
+        if self._timed(env):
+            count = env.scenario.food.count
+            return (steps if eaten >= count else steps * count / max(eaten, 1)), crashes
         return (eaten / steps if env.scenario.food.count else env.coverage.share), crashes
 
 
@@ -137,8 +186,21 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
     return refined, pd.DataFrame(rows)
 
 
-def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list) -> QTable:
-    """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores."""
+def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None) -> tuple[QTable, pd.DataFrame]:
+    """The refined ``table`` climbed again for ``rounds`` rounds on ``scorer``'s rollouts (see
+    :class:`PolishSpec`); returns it and one row per scored policy (phase ``"polish"``). Its
+    ``refined`` metadata gains ``polish``: the scores before and after, on these rollouts."""
+    rows: list = []
+    before = scorer(table.values.argmax(axis=1))
+    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar)
+    polished.metadata["refined"] = {**table.metadata["refined"],
+                                    "polish": {"score_before": before, "score": scorer(polished.values.argmax(axis=1))}}  # fmt: skip
+    return polished, pd.DataFrame(rows)
+
+
+def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None) -> QTable:
+    """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores
+    (``bar``, if given, moves on at every state)."""
     policy = base.values.argmax(axis=1)
     values = base.values.copy()
     n_states, n_actions = values.shape
@@ -152,8 +214,10 @@ def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows:
             values[s] = scores
             if np.count_nonzero(scores == scores[policy[s]]) > 1:  # a tie keeps its action
                 values[s, policy[s]] = np.nextafter(scores[policy[s]], np.inf)
-            rows += [{"phase": "round", "restart": restart, "round": round_, "state": base.states[s], "action": base.actions[a],
+            rows += [{"phase": phase, "restart": restart, "round": round_, "state": base.states[s], "action": base.actions[a],
                       "score": float(scores[a])} for a in range(n_actions)]  # fmt: skip
+            if bar is not None:
+                bar.update()
         if not changed:
             break
     return QTable(base.task, base.states, base.actions, values, dict(base.hyperparameters), dict(base.metadata))

@@ -20,7 +20,7 @@ import pandas as pd
 
 from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
 from marl_robobo.experiments.protocols import Protocol, make_env
-from marl_robobo.experiments.refinement import PolicyScorer, RefineSpec, refine
+from marl_robobo.experiments.refinement import PolicyScorer, RefineSpec, polish, refine
 from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, locked, open_run, table_file
 from marl_robobo.experiments.single_agent import run_epoch
 from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
@@ -190,6 +190,14 @@ def _train(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progr
     return pd.DataFrame(rows)
 
 
+def _scorer(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer:
+    """The rollouts a :class:`RefineSpec` or its polish scores policies on: ``spec.starts``
+    start poses drawn from ``seed``'s ``stream``, on ``spec.scenarios`` or else every stage's."""
+    scenarios = list(spec.scenarios) or list(dict.fromkeys(stage.scenario for stage in protocol.stages))
+    return PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
+                        [epoch_seed(seed, j, stream) for j in range(spec.starts)], spec.steps, spec.crash_cost, spec.foraging_measure)  # fmt: skip
+
+
 def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
     """Every restart's Q-learning run, then rollout refinement (see :mod:`marl_robobo.experiments.refinement`);
     returns every restart's per-epoch metrics, ``restart`` naming the restart. The refinement
@@ -220,13 +228,17 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
     if len(tables) < spec.restarts:  # interrupted: resuming goes on from here
         write_text_atomic(run.metrics, metrics.to_csv(index=False))
         return metrics
-    scenarios = list(dict.fromkeys(stage.scenario for stage in protocol.stages))
-    scorer = PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
-                          [epoch_seed(seed, j, 91) for j in range(spec.starts)], spec.steps, spec.crash_cost)  # fmt: skip
+    scorer = _scorer(protocol, spec, seed, 91)
     bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
                file=sys.stderr, leave=False)  # fmt: skip
     table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json")
     bar.close()
+    if spec.polish.rounds:  # not kept part-way: an interrupted polish climbs again on resuming
+        bar = tqdm(total=spec.polish.rounds * len(table.states), desc=f"{protocol.name} seed {seed} polishing", unit="state",
+                   disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+        table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar)
+        bar.close()
+        comparisons = pd.concat([comparisons, polished], ignore_index=True)
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0]))
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
     _commit(run, protocol.total_epochs, {SINGLE: table}, metrics.to_dict("records"), refined=True)

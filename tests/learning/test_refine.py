@@ -10,7 +10,7 @@ import pytest
 from marl_robobo.analysis import load_runs
 from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
 from marl_robobo.experiments.protocols import load_protocol
-from marl_robobo.experiments.refinement import PolicyScorer, refine
+from marl_robobo.experiments.refinement import PolicyScorer, polish, refine
 from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
 from marl_robobo.sim import ScenarioError
@@ -74,14 +74,77 @@ def test_restarts_climb_from_the_best_until_one_reaches_the_target(target):
         assert after >= info["restart_scores"][int(k)]
 
 
-def test_foraging_policies_score_by_how_fast_they_eat():
+TURN = ["up_left", "forwards", "up_right"]
+SEEK = TURN + TURN + ["forwards", "up_right", "up_left", "up_left", "up_right", "up_left"]  # drives into food
+HOVER = SEEK[:6] + ["back_left", "back_left", "back_right"] + SEEK[9:]  # backs off what the IRs see close
+
+
+@pytest.mark.parametrize("measure", ["food_per_step", "steps_to_all_food"])
+def test_foraging_policies_score_by_how_fast_they_eat(measure):
     from marl_robobo.envs.single_agent import ForagingEnv
 
-    score = PolicyScorer([ForagingEnv(max_steps=200, food_reward=100.0)], [0, 1], 200, crash_cost=0.5)
-    turn = ["up_left", "forwards", "up_right"]
-    seek = turn + turn + ["forwards", "up_right", "up_left", "up_left", "up_right", "up_left"]  # drives into food
-    hover = seek[:6] + ["back_left", "back_left", "back_right"] + seek[9:]  # backs off what the IRs see close
-    assert score(indices(seek)) > score(indices(hover)) > 1 > score(indices(["backwards"] * 12))
+    score = PolicyScorer([ForagingEnv(max_steps=200, food_reward=100.0)], [0, 1], 200, crash_cost=0.5, foraging_measure=measure)
+    assert score(indices(SEEK)) > score(indices(HOVER)) > 1 > score(indices(["backwards"] * 12))
+
+
+def rollout(env, seed: int, policy: list[int] | None, steps: int) -> tuple[int, int, int]:
+    """Food eaten, steps and crashes of one episode, a random walk when ``policy`` is None."""
+    state, _ = env.reset(seed=seed)
+    rng, eaten, crashes = np.random.default_rng(seed), 0, 0
+    for t in range(1, steps + 1):
+        state, _, terminated, truncated, info = env.step(policy[state] if policy else int(rng.integers(6)))
+        eaten, crashes = eaten + info["food_eaten"], crashes + bool(info["crash"])
+        if terminated or truncated:
+            return eaten, t, crashes
+    return eaten, steps, crashes
+
+
+def test_steps_to_all_food_is_a_random_walks_mean_time_over_the_policys():
+    from marl_robobo.envs.single_agent import ForagingEnv
+
+    env, starts, steps = ForagingEnv(max_steps=300, food_reward=100.0), [0, 1, 2], 300
+    score = PolicyScorer([env], starts, steps, crash_cost=0.25, foraging_measure="steps_to_all_food")
+
+    def mean_time(policy):
+        runs = [rollout(env, s, policy, steps) for s in starts]
+        # an unfinished episode at its own rate, one item counted when it ate none
+        times = [t if eaten == 7 else t * 7 / max(eaten, 1) for eaten, t, _ in runs]
+        return np.mean(times), np.mean([c for *_, c in runs])
+
+    walk, _ = mean_time(None)
+    for policy in (indices(SEEK), indices(HOVER)):
+        time, crashes = mean_time(policy)
+        assert score(policy) == pytest.approx(walk / time - 0.25 * crashes)
+    finished = [rollout(env, s, indices(SEEK), steps) for s in starts]
+    assert any(eaten == 7 for eaten, *_ in finished) and any(eaten < 7 for eaten, *_ in finished)  # both kinds counted
+
+
+def test_polish_climbs_the_kept_policy_on_rollouts_of_its_own():
+    refined, _ = refine([table_of(REVERSING)], scorer(), rounds=0)
+    own = PolicyScorer(scorer().envs, [5, 6, 7], 200, crash_cost=0.5)
+    polished, rows = polish(refined, own, rounds=1)
+    assert polished.greedy_policy()["nothing"] == "forwards"
+    info = polished.metadata["refined"]["polish"]
+    assert info["score_before"] == own(indices(REVERSING)) < info["score"] == own(polished.values.argmax(axis=1))
+    assert set(rows.phase) == {"polish"} and len(rows) == len(OA_STATES) * len(ACTIONS)
+    assert polished.metadata["refined"]["from_restart"] == refined.metadata["refined"]["from_restart"]
+
+
+def test_a_polished_run_keeps_its_polish_in_the_table_and_refine_csv(tmp_path):
+    protocol = tiny_refined()
+    protocol = dataclasses.replace(protocol, refine=dataclasses.replace(
+        protocol.refine, polish=dataclasses.replace(protocol.refine.polish, rounds=1, starts=1)))  # fmt: skip
+    train(protocol, seed=4, out_dir=tmp_path / "run", progress=False)
+    table = QTable.load(tmp_path / "run" / "q_table.json")
+    info = table.metadata["refined"]["polish"]
+    assert info["score"] >= info["score_before"]
+    rows = pd.read_csv(tmp_path / "run" / "refine.csv")
+    assert (rows.phase == "polish").sum() == len(OA_STATES) * len(ACTIONS)
+    # the polished table's rows are the polish's scores: its greedy action is the best of each state's six
+    last = rows[rows.phase == "polish"]
+    for s, state in enumerate(table.states):
+        scores = last[last.state == state].set_index("action").score
+        assert scores[table.greedy_policy()[state]] == scores.max()
 
 
 def tiny_refined():
@@ -112,4 +175,20 @@ def test_refinement_is_refused_for_predator_prey(tmp_path):
     path.write_text('name = "x"\ntask = "predator_prey"\n[[stages]]\nscenario = "predator_prey"\nepochs = 1\nsteps = 5\n'
                     "[refine]\nrestarts = 2\n")  # fmt: skip
     with pytest.raises(ScenarioError, match="refine"):
+        load_protocol(path)
+
+
+@pytest.mark.parametrize("refine, key", [
+    ('scenarios = ["no_such_map"]', "refine.scenarios[0]"),
+    ('foraging_measure = "steps_to_all_food"', "refine.foraging_measure"),  # an obstacle avoidance protocol
+    ('foraging_measure = "fastest"', "refine.foraging_measure"),
+    ('polish = { rounds = 1, scenarios = ["no_such_map"] }', "refine.polish.scenarios[0]"),
+    ('polish = { rounds = 1, foraging_measure = "steps_to_all_food" }', "refine.polish.foraging_measure"),
+    ('polish = { rounds = -1 }', "refine.polish.rounds"),
+])  # fmt: skip
+def test_bad_refine_options_name_the_key(tmp_path, refine, key):
+    path = tmp_path / "bad.toml"
+    path.write_text('name = "x"\ntask = "obstacle_avoidance"\n[[stages]]\nscenario = "oa_walls"\nepochs = 1\nsteps = 5\n'
+                    f"[refine]\nrestarts = 2\n{refine}\n")  # fmt: skip
+    with pytest.raises(ScenarioError, match=key.replace("[", r"\[").replace("]", r"\]")):
         load_protocol(path)
