@@ -30,8 +30,9 @@ it covers, for foraging, the food it eats per step (``foraging_measure = "food_p
 how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`); as a
 multiple of what a random walk reaches on the same maps from the same starts, minus
 ``crash_cost`` per crash; over ``starts`` episodes of ``steps`` steps on each of the stages'
-maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy. The refined table's row for each state holds the six scores of the last time
-that state was compared, so its greedy policy is the refined one and a real-robot script reads
+maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy.
+The refined table's row for each state holds the six scores of the last time that state was
+compared, so its greedy policy is the refined one and a real-robot script reads
 it as any Q-table. (A state the rollouts never reach scores the same for all six; it keeps its
 action, a float step above the others.)
 """
@@ -111,7 +112,7 @@ class PolicyScorer:
     def __call__(self, policy) -> float:
         key = tuple(int(a) for a in policy)
         if key not in self.scores:
-            if not self.by_time:
+            if not self.by_time:  # one mean over every episode, as before there was a choice: the same tables
                 episodes = [(unit, self._episode(env, s, key)) for env, unit in zip(self.envs, self.random_unit) for s in self.start_seeds]
                 self.scores[key] = float(np.mean([measure / unit - self.crash_cost * crashes for unit, (measure, crashes) in episodes]))
             else:
