@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -57,12 +58,31 @@ def fake_factory():
         fake.stop()
 
 
+def robobopy_connect(rob, timeout: float = 10.0) -> None:
+    """``rob.connect()``, around a race in robobopy 1.5: ``wsStartup`` marks the link
+    CONNECTING only after it has started the socket's thread, so when the handshake with a
+    local server is over first (a loaded machine), the CONNECTED that ``on_open`` set is
+    overwritten and ``connect()`` waits forever. While it waits, a link whose handshake is
+    over (its socket connected) is marked CONNECTED again, as ``on_open`` does."""
+    from robobopy.utils.ConnectionState import ConnectionState
+
+    thread = threading.Thread(target=rob.connect, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + timeout
+    while thread.is_alive() and time.monotonic() < deadline:
+        thread.join(0.1)
+        ws = getattr(rob.rem, "ws", None)
+        if ws is not None and ws.sock is not None and ws.sock.connected and rob.rem.connectionState == ConnectionState.CONNECTING:
+            rob.rem.connectionState = ConnectionState.CONNECTED
+    assert not thread.is_alive(), "robobopy's connect() did not return"
+
+
 def test_robobopys_own_client_connects_moves_and_reads(fake_factory):
     from robobopy.utils.IR import IR
 
     fake = fake_factory(speed=1.0)
     rob = robobopy.Robobo("127.0.0.1", robot_id=fake.robot_id)
-    rob.connect()
+    robobopy_connect(rob)
     try:
         deadline = time.monotonic() + 3
         while not rob.readAllIRSensor() and time.monotonic() < deadline:
