@@ -211,12 +211,15 @@ def _cotraining_curves(metrics):
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
-def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes, steps, seed, env_options, out):
+@click.option("--epsilon", type=click.FloatRange(0, 1), default=0.0, show_default=True,
+              help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one.")  # fmt: skip
+def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes, steps, seed, env_options, out, epsilon):
     """Run the greedy policy of saved tables, or a baseline, for some episodes of TASK on each map.
 
     A learned table runs with the environment options it was trained with; --protocol sets a
     protocol's options first (a table's own then win), and --env-option overrides both. Every
-    table meets every map with the same episode seeds.
+    table meets every map with the same episode seeds. With --epsilon a learned table of a
+    single-robot task dithers: its policy is then named learned_eps<EPSILON>.
     """
     import pandas as pd
 
@@ -224,6 +227,8 @@ def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes,
     from marl_robobo.experiments.evaluation import evaluate_chase
     from marl_robobo.learning import QTableMismatch
 
+    if epsilon and (policy != "learned" or task == "predator_prey"):
+        raise click.BadParameter("only a learned table of a single-robot task takes an epsilon", param_hint="--epsilon")
     if out:
         _check_writable(out.parent)
     steps = steps or (500 if task == "predator_prey" else 1000)
@@ -237,7 +242,7 @@ def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes,
     frames = []
     try:
         for table_path in table_paths or [None]:
-            driver, options = _driver(task, policy, table_path, env_options, base)
+            driver, options = _driver(task, policy, table_path, env_options, base, epsilon)
             for scenario in scenarios:
                 if task == "predator_prey":
                     frame = evaluate_chase(driver, _load(scenario), episodes, steps, seed, options, policy)
@@ -424,7 +429,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--speed", type=click.FloatRange(0, min_open=True), default=1.0, show_default=True,
               help="With sim:SCENARIO, the fake robot's simulated seconds per wall second.")  # fmt: skip
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
-def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
+@click.option("--epsilon", type=click.FloatRange(0, 1), default=0.0, show_default=True,
+              help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one.")  # fmt: skip
+def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
     """Run a saved table's greedy policy on a Robobo, with a live display and a log.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train` (obstacle avoidance
@@ -456,7 +463,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed):
             bar.update()
 
         try:
-            summary = run(table, robot, steps, log_dir, profile, speed, seed, display)
+            summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon)
         except (QTableMismatch, ValueError) as err:
             raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
         except (KeyError, FileNotFoundError) as err:
@@ -590,7 +597,7 @@ def _driven_by(policy: str, tables: list) -> str:
     return f"{meta.get('protocol', 'a table')}, seed {meta.get('seed', '?')}"
 
 
-def _driver(task: str, policy: str, table_path: Path | None, env_options, base: dict | None = None) -> tuple:
+def _driver(task: str, policy: str, table_path: Path | None, env_options, base: dict | None = None, epsilon: float = 0.0) -> tuple:
     """What drives the robots, and the env options to run it with (``base``, a protocol's,
     then a learned table's own, then --env-option): predator-prey tables by agent (none for a
     baseline), or a single-robot policy."""
@@ -599,7 +606,7 @@ def _driver(task: str, policy: str, table_path: Path | None, env_options, base: 
     if task == "predator_prey":
         tables = _chase_tables(table_path) if policy == "learned" else {}
         return tables, {**(base or {}), **_trained_env(task, tables.values(), env_options)}
-    chosen = _policy(policy, table_path)
+    chosen = _policy(policy, table_path, epsilon)
     return chosen, {**(base or {}), **_trained_env(task, [chosen.table] if policy == "learned" else [], env_options)}
 
 
@@ -633,7 +640,7 @@ def _chase_tables(path: Path | None) -> dict:
     return tables
 
 
-def _policy(name: str, table_path: Path | None):
+def _policy(name: str, table_path: Path | None, epsilon: float = 0.0):
     from marl_robobo.experiments.policies import BraitenbergPolicy, RandomPolicy, TablePolicy
     from marl_robobo.learning import QTable
 
@@ -642,7 +649,7 @@ def _policy(name: str, table_path: Path | None):
             raise click.UsageError("--policy learned needs --table PATH (a q_table.json written by `train`)")
         if table_path.is_dir() and (table_path / "q_table.json").is_file():  # a run folder
             table_path = table_path / "q_table.json"
-        return TablePolicy(QTable.load(table_path))
+        return TablePolicy(QTable.load(table_path), epsilon)
     return RandomPolicy() if name == "random" else BraitenbergPolicy()
 
 

@@ -37,7 +37,7 @@ def evaluate(
 
 def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = True) -> pd.DataFrame:
     """Greedy evaluation of the tables of finished runs ``[(seed, run_dir), ...]`` on the
-    protocol's evaluation scenarios, beside the baselines (random and Braitenberg), with the
+    protocol's evaluation scenarios (and a dithering one with the evaluation's ``epsilon``), beside the baselines (random and Braitenberg), with the
     same seeds and the protocol's env options; one row per episode (and agent), ``run`` naming
     the training seed."""
     from tqdm import tqdm
@@ -53,7 +53,8 @@ def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = Tru
                     frame = evaluate_chase(tables, scenario, ev.episodes, steps, 1000 + seed, protocol.env, policy)
                     frames.append(frame.assign(run=seed))
                 continue
-            for policy in (TablePolicy(tables[SINGLE]), RandomPolicy(), BraitenbergPolicy()):
+            dithering = [TablePolicy(tables[SINGLE], ev.epsilon)] if ev.epsilon else []
+            for policy in (TablePolicy(tables[SINGLE]), *dithering, RandomPolicy(), BraitenbergPolicy()):
                 frame = evaluate(policy, protocol.task, scenario, ev.episodes, steps, 1000 + seed, protocol.env)
                 frames.append(frame.assign(run=seed))
     table = pd.concat(frames, ignore_index=True)

@@ -12,21 +12,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from marl_robobo.envs.single_agent import RoboboTaskEnv
-from marl_robobo.learning import QTable, greedy_action
+from marl_robobo.learning import QTable, epsilon_greedy_action
 
 
 class TablePolicy:
-    """The greedy policy of a Q-table (random among tied values)."""
+    """The greedy policy of a Q-table (random among tied values); with ``epsilon``, a uniformly
+    random action instead at that share of the steps (a controller that dithers out of the
+    loops a deterministic one can be caught in), named ``learned_eps<epsilon>``."""
 
-    def __init__(self, table: QTable):
-        self.table = table
-        self.name = "learned"
+    def __init__(self, table: QTable, epsilon: float = 0.0):
+        if not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
+        self.table, self.epsilon = table, epsilon
+        self.name = f"learned_eps{epsilon:g}" if epsilon else "learned"
 
     def check(self, env: RoboboTaskEnv) -> None:
         self.table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
 
     def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
-        return greedy_action(self.table.values[state], rng)
+        return epsilon_greedy_action(self.table.values[state], self.epsilon, rng)
 
 
 class RandomPolicy:

@@ -65,6 +65,9 @@ class EvaluationSpec:
     # A procedural scenario above is evaluated on this many of its held-out maps (0: on maps
     # drawn as in training).
     held_out_maps: int = field(default=0, metadata={"min": 0, "strict": False})
+    # A single-robot table is evaluated greedily and, with an epsilon, also dithering: a
+    # uniformly random action at this share of the steps (the policy "learned_eps<epsilon>").
+    epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})
 
     def maps(self) -> list[str]:
         """The scenarios evaluated on, procedural ones as their held-out maps."""
@@ -183,6 +186,9 @@ def check_protocol(protocol: Protocol) -> None:
         raise ScenarioError(source, "learning.alpha", "a learning rate in (0, 1]", alpha)
     if not 0 <= gamma <= 1:
         raise ScenarioError(source, "learning.gamma", "a discount in [0, 1]", gamma)
+    if protocol.evaluation.epsilon and protocol.task == "predator_prey":
+        raise ScenarioError(source, "evaluation.epsilon", "none for predator-prey: a dithering evaluation is for the single-robot tasks",
+                            protocol.evaluation.epsilon)  # fmt: skip
     if protocol.refine.active and protocol.task == "predator_prey":
         raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
     for key, spec in (("refine", protocol.refine), ("refine.polish", protocol.refine.polish)):

@@ -30,7 +30,9 @@ it covers, for foraging, the food it eats per step (``foraging_measure = "food_p
 how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`); as a
 multiple of what a random walk reaches on the same maps from the same starts, minus
 ``crash_cost`` per crash; over ``starts`` episodes of ``steps`` steps on each of the stages'
-maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy.
+maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy. With ``epsilon``, the policy scored takes a uniformly random action at that
+share of the steps (drawn from each start's own generator): the table is chosen for a
+controller that dithers, as ``evaluate --epsilon`` and ``deploy --epsilon`` run it.
 The refined table's row for each state holds the six scores of the last time that state was
 compared, so its greedy policy is the refined one and a real-robot script reads
 it as any Q-table. (A state the rollouts never reach scores the same for all six; it keeps its
@@ -65,6 +67,7 @@ class PolishSpec:
     crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})
     scenarios: tuple[str, ...] = ()
     foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
+    epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,7 @@ class RefineSpec:
     target: float = 1.0  # a climb scoring less sends the next-best restart climbing
     scenarios: tuple[str, ...] = ()  # the maps the rollouts score on (none named: every stage's)
     foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
+    epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
     polish: PolishSpec = PolishSpec()
 
     @property
@@ -101,8 +105,9 @@ class PolicyScorer:
     episodes asks for.
     """
 
-    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, foraging_measure: str = "food_per_step"):
-        self.envs, self.start_seeds, self.steps, self.crash_cost = envs, start_seeds, steps, crash_cost
+    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, foraging_measure: str = "food_per_step",
+                 epsilon: float = 0.0):  # fmt: skip
+        self.envs, self.start_seeds, self.steps, self.crash_cost, self.epsilon = envs, start_seeds, steps, crash_cost, epsilon
         self.by_time = foraging_measure == "steps_to_all_food"
         self.scores: dict[tuple[int, ...], float] = {}
         # what a random walk reaches on each map from the same starts (at least one cell, or one
@@ -138,7 +143,10 @@ class PolicyScorer:
         rng = np.random.default_rng(seed)
         crashes = eaten = steps = 0
         for steps in range(1, self.steps + 1):
-            action = policy[state] if policy is not None else int(rng.integers(env.action_space.n))
+            if policy is not None and not (self.epsilon and rng.random() < self.epsilon):
+                action = policy[state]
+            else:
+                action = int(rng.integers(env.action_space.n))
             state, _, terminated, truncated, info = env.step(action)
             crashes += bool(info["crash"])
             eaten += info.get("food_eaten", 0)

@@ -195,7 +195,8 @@ def _scorer(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer:
     start poses drawn from ``seed``'s ``stream``, on ``spec.scenarios`` or else every stage's."""
     scenarios = list(spec.scenarios) or list(dict.fromkeys(stage.scenario for stage in protocol.stages))
     return PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
-                        [epoch_seed(seed, j, stream) for j in range(spec.starts)], spec.steps, spec.crash_cost, spec.foraging_measure)  # fmt: skip
+                        [epoch_seed(seed, j, stream) for j in range(spec.starts)], spec.steps, spec.crash_cost, spec.foraging_measure,
+                        spec.epsilon)  # fmt: skip
 
 
 def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:

@@ -29,6 +29,14 @@ def greedy_action(values: np.ndarray, rng: np.random.Generator) -> int:
     return int(best[0]) if len(best) == 1 else int(rng.choice(best))
 
 
+def epsilon_greedy_action(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
+    """A uniformly random action with probability ``epsilon``, else :func:`greedy_action`
+    (with ``epsilon`` 0 no draw is made for it: the greedy policy's draws stay as they are)."""
+    if epsilon > 0.0 and rng.random() < epsilon:
+        return int(rng.integers(len(values)))
+    return greedy_action(values, rng)
+
+
 class QLearningAgent:
     """Off-policy TD control with a Q-table."""
 
@@ -58,9 +66,7 @@ class QLearningAgent:
 
     def act(self, state: int, epsilon: float = 0.0) -> int:
         """Epsilon-greedy: a uniformly random action with probability epsilon, else the greedy one."""
-        if epsilon > 0.0 and self.rng.random() < epsilon:
-            return int(self.rng.integers(self.q.shape[1]))
-        return greedy_action(self.q[state], self.rng)
+        return epsilon_greedy_action(self.q[state], epsilon, self.rng)
 
     def _apply(self, state: int, action: int, target: float) -> float:
         q = self.q

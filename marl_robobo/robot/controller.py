@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
-from marl_robobo.learning import QTable, greedy_action
+from marl_robobo.learning import QTable, epsilon_greedy_action
 from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 
@@ -34,17 +34,20 @@ class TableController:
     """The greedy policy of a single-robot task's table, from raw readings and a BGR frame.
 
     ``response`` is the IR curve the readings come from (``"hardware"`` for a real Robobo, or
-    a profile's): thresholds keep their trained distances on it.
+    a profile's): thresholds keep their trained distances on it. With ``epsilon``, a uniformly
+    random action instead at that share of the steps (drawn from ``seed``'s generator).
     """
 
-    def __init__(self, table: QTable, response: str = "hardware", seed: int = 0):
+    def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0):
         if table.task not in _ENVS:
             raise ValueError(f"deploy runs the single-robot tasks {sorted(_ENVS)}; this table is for {table.task!r}")
+        if not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
         reality = dataclasses.replace(load_reality("nominal"), ir=dataclasses.replace(RealityProfile().ir, response=response))
         env = _ENVS[table.task](reality=reality, **table.metadata.get("env", {}))
         table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
         self.table, self.task, self.detector = table, env.task, env.detector
-        self.rng = np.random.default_rng(seed)
+        self.rng, self.epsilon = np.random.default_rng(seed), epsilon
         self.memory: dict = {}
 
     @property
@@ -57,6 +60,6 @@ class TableController:
         if self.detector is not None and frame is not None:
             blob = self.detector.detect(frame)[self.task.colour]
         state = self.task.state(np.asarray(readings, dtype=float), blob, self.memory)
-        action = self.task.actions[greedy_action(self.table.values[state], self.rng)]
+        action = self.task.actions[epsilon_greedy_action(self.table.values[state], self.epsilon, self.rng)]
         left, right = wheel_commands(action, self.rng)
         return Decision(state, self.task.states[state], action.name, int(left), int(right))

@@ -202,14 +202,15 @@ def parse_robot(robot: str) -> tuple[str, int | None, str | None]:
 
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
-    seed: int = 0, display=None, faults=None, limits: Limits | None = None,
+    seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
 ) -> dict:  # fmt: skip
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
     the summary, its ``outcome`` ``"finished"``, ``"interrupted"`` (Ctrl-C) or ``"stopped"``
     (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv`` and
     ``summary.json`` into ``log_dir``. The readings are taken to follow the hardware IR curve,
-    or the fake robot's. A robot that cannot be reached raises :class:`RobotLinkError`."""
+    or the fake robot's. With ``epsilon``, a uniformly random action instead of the greedy one
+    at that share of the steps. A robot that cannot be reached raises :class:`RobotLinkError`."""
     host, robot_id, scenario = parse_robot(robot)
     with contextlib.ExitStack() as stack:
         fake = None
@@ -221,7 +222,7 @@ def deploy(
                                                   faults=faults or Faults()))  # fmt: skip
             host = "127.0.0.1"
         response = fake.world.scenario.ir.response if fake else "hardware"
-        controller = TableController(table, response=response, seed=seed)
+        controller = TableController(table, response=response, seed=seed, epsilon=epsilon)
         limits = limits or Limits(clock=speed if fake else 1.0)
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)

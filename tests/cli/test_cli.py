@@ -65,6 +65,25 @@ def test_evaluate_refuses_a_table_of_another_task(tmp_path):
     assert result.exit_code == 2 and "does not fit" in result.output
 
 
+def test_evaluate_a_dithering_table(tmp_path):
+    runner = CliRunner()
+    runner.invoke(main, ["train", "obstacle_avoidance", "--epochs", "1", "--steps", "5", "--out", str(tmp_path), "--no-evaluate"])
+    table = str(tmp_path / "obstacle_avoidance__seed0")
+    frames = {}
+    for epsilon in ("0", "0.5"):
+        out = tmp_path / f"eps{epsilon}.csv"
+        result = runner.invoke(main, ["evaluate", "obstacle_avoidance", "--table", table, "--scenario", "oa_walls", "--episodes", "2",
+                                      "--steps", "100", "--epsilon", epsilon, "--out", str(out)])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        frames[epsilon] = pd.read_csv(out)
+    assert set(frames["0"].policy) == {"learned"} and set(frames["0.5"].policy) == {"learned_eps0.5"}
+    assert not frames["0"].coverage.equals(frames["0.5"].coverage)  # other actions, another path
+    for args, hint in ((["--epsilon", "1.5"], "--epsilon"), (["--epsilon", "0.1", "--policy", "random"], "--epsilon")):
+        result = runner.invoke(main, ["evaluate", "obstacle_avoidance", "--scenario", "oa_walls", "--episodes", "1", *args]
+                               + (["--table", table] if "random" not in args else []))  # fmt: skip
+        assert result.exit_code == 2 and hint in result.output
+
+
 def test_evaluate_a_baseline_on_a_map_never_trained_on():
     result = CliRunner().invoke(main, ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_rooms",
                                        "--episodes", "1", "--steps", "20"])  # fmt: skip

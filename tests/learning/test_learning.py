@@ -117,3 +117,18 @@ def test_an_interrupted_save_leaves_the_old_file_whole(tmp_path, monkeypatch):
         table(np.zeros((2, 3))).save(path)
     assert path.read_text() == before
     assert [p.name for p in tmp_path.iterdir()] == ["q.json"]  # no temporary file left behind
+
+
+def test_epsilon_greedy_acts_at_random_at_its_share_of_the_steps():
+    from marl_robobo.learning import epsilon_greedy_action, greedy_action
+
+    values = np.array([0.0, 3.0, 1.0, 2.0, 0.5, -1.0])
+    rng, same = np.random.default_rng(0), np.random.default_rng(0)
+    assert all(epsilon_greedy_action(values, 0.0, rng) == 1 for _ in range(100))
+    assert rng.random() == same.random()  # epsilon 0 with a unique best draws nothing
+    actions = np.array([epsilon_greedy_action(values, 0.3, rng) for _ in range(6000)])
+    # a random action is the greedy one a sixth of the time: 0.3 * 5 / 6 of the steps leave it
+    assert abs(np.mean(actions != 1) - 0.25) < 0.02
+    assert set(actions) == set(range(6))
+    tied = np.array([1.0, 1.0, 0.0])
+    assert {greedy_action(tied, rng) for _ in range(50)} == {0, 1}

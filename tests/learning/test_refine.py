@@ -99,6 +99,20 @@ def rollout(env, seed: int, policy: list[int] | None, steps: int) -> tuple[int, 
     return eaten, steps, crashes
 
 
+def test_a_dithering_policy_is_scored_with_its_random_actions():
+    from marl_robobo.envs.single_agent import ForagingEnv
+
+    env = ForagingEnv(max_steps=200, food_reward=100.0)
+    greedy = PolicyScorer([env], [0, 1], 200, crash_cost=0.5)
+    dithering = PolicyScorer([env], [0, 1], 200, crash_cost=0.5, epsilon=0.3)
+    again = PolicyScorer([env], [0, 1], 200, crash_cost=0.5, epsilon=0.3)
+    assert dithering.random_unit == greedy.random_unit  # a random walk is a random walk
+    assert dithering(indices(SEEK)) == again(indices(SEEK)) != greedy(indices(SEEK))  # seeded draws, other actions
+    # with every action random, the table no longer matters
+    everything = PolicyScorer([env], [0, 1], 200, crash_cost=0.5, epsilon=1.0)
+    assert everything(indices(SEEK)) == everything(indices(["backwards"] * 12))
+
+
 def test_steps_to_all_food_is_a_random_walks_mean_time_over_the_policys():
     from marl_robobo.envs.single_agent import ForagingEnv
 
@@ -185,10 +199,27 @@ def test_refinement_is_refused_for_predator_prey(tmp_path):
     ('polish = { rounds = 1, scenarios = ["no_such_map"] }', "refine.polish.scenarios[0]"),
     ('polish = { rounds = 1, foraging_measure = "steps_to_all_food" }', "refine.polish.foraging_measure"),
     ('polish = { rounds = -1 }', "refine.polish.rounds"),
+    ('polish = { rounds = 1, epsilon = 1.5 }', "refine.polish.epsilon"),
 ])  # fmt: skip
 def test_bad_refine_options_name_the_key(tmp_path, refine, key):
     path = tmp_path / "bad.toml"
     path.write_text('name = "x"\ntask = "obstacle_avoidance"\n[[stages]]\nscenario = "oa_walls"\nepochs = 1\nsteps = 5\n'
                     f"[refine]\nrestarts = 2\n{refine}\n")  # fmt: skip
     with pytest.raises(ScenarioError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        load_protocol(path)
+
+
+def test_a_protocols_evaluation_runs_its_tables_dithering_too(tmp_path):
+    from marl_robobo.experiments.evaluation import evaluate_runs
+
+    protocol = load_protocol("obstacle_avoidance").scaled(epochs=1, steps=20)
+    protocol = dataclasses.replace(protocol, evaluation=dataclasses.replace(protocol.evaluation, scenarios=("oa_walls",), episodes=1,
+                                                                            epsilon=0.2))  # fmt: skip
+    train(protocol, seed=0, out_dir=tmp_path, progress=False)
+    rows = evaluate_runs(protocol, [(0, tmp_path)], steps=50, progress=False)
+    assert sorted(rows.policy.unique()) == ["braitenberg", "learned", "learned_eps0.2", "random"]
+    path = tmp_path / "chase.toml"
+    path.write_text('name = "x"\ntask = "predator_prey"\n[[stages]]\nscenario = "predator_prey"\nepochs = 1\nsteps = 5\n'
+                    "[evaluation]\nepsilon = 0.1\n")  # fmt: skip
+    with pytest.raises(ScenarioError, match="evaluation.epsilon"):
         load_protocol(path)

@@ -58,6 +58,18 @@ def fake_factory():
         fake.stop()
 
 
+def test_a_dithering_controller_leaves_its_greedy_action_at_its_share_of_the_steps(tmp_path):
+    readings = np.zeros(8)  # nothing near: "nothing" and its greedy action, every time
+    greedy = TableController(turn_away_table(tmp_path))
+    dithering = TableController(turn_away_table(tmp_path), seed=1, epsilon=0.4)
+    plain = {greedy.decide(readings).action for _ in range(50)}
+    assert len(plain) == 1
+    actions = [dithering.decide(readings).action for _ in range(3000)]
+    assert abs(np.mean([a not in plain for a in actions]) - 0.4 * 5 / 6) < 0.03
+    with pytest.raises(ValueError, match="epsilon"):
+        TableController(turn_away_table(tmp_path), epsilon=1.5)
+
+
 def robobopy_connect(rob, timeout: float = 10.0) -> None:
     """``rob.connect()``, around a race in robobopy 1.5: ``wsStartup`` marks the link
     CONNECTING only after it has started the socket's thread, so when the handshake with a
