@@ -37,9 +37,9 @@ def evaluate(
 
 def evaluate_runs(protocol, runs, steps: int | None = None, progress: bool = True) -> pd.DataFrame:
     """Greedy evaluation of the tables of finished runs ``[(seed, run_dir), ...]`` on the
-    protocol's evaluation scenarios (and a dithering one with the evaluation's ``epsilon``), beside the baselines (random and Braitenberg), with the
-    same seeds and the protocol's env options; one row per episode (and agent), ``run`` naming
-    the training seed."""
+    protocol's evaluation scenarios (and a dithering one, with the evaluation's ``epsilon``),
+    beside the baselines (random and Braitenberg), with the same seeds and the protocol's env
+    options; one row per episode (and agent), ``run`` naming the training seed."""
     from tqdm import tqdm
 
     ev = protocol.evaluation

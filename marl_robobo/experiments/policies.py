@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from marl_robobo.envs.single_agent import RoboboTaskEnv
-from marl_robobo.learning import QTable, epsilon_greedy_action
+from marl_robobo.learning import QTable, check_epsilon, epsilon_greedy_action
 
 
 class TablePolicy:
@@ -21,9 +21,7 @@ class TablePolicy:
     loops a deterministic one can be caught in), named ``learned_eps<epsilon>``."""
 
     def __init__(self, table: QTable, epsilon: float = 0.0):
-        if not 0.0 <= epsilon <= 1.0:
-            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
-        self.table, self.epsilon = table, epsilon
+        self.table, self.epsilon = table, check_epsilon(epsilon)
         self.name = f"learned_eps{epsilon:g}" if epsilon else "learned"
 
     def check(self, env: RoboboTaskEnv) -> None:

@@ -1,10 +1,10 @@
 """Tabular learning: Q-tables with labelled axes, Q-learning and SARSA, exploration schedules."""
 
-from marl_robobo.learning.agents import QLearningAgent, SarsaAgent, epsilon_greedy_action, greedy_action
+from marl_robobo.learning.agents import QLearningAgent, SarsaAgent, check_epsilon, epsilon_greedy_action, greedy_action
 from marl_robobo.learning.qtable import QTable, QTableMismatch
 from marl_robobo.learning.schedules import ConstantEpsilon, ExponentialEpsilon, LinearEpsilon
 
 __all__ = [
     "ConstantEpsilon", "ExponentialEpsilon", "LinearEpsilon", "QLearningAgent", "QTable", "QTableMismatch",
-    "SarsaAgent", "epsilon_greedy_action", "greedy_action",
+    "SarsaAgent", "check_epsilon", "epsilon_greedy_action", "greedy_action",
 ]  # fmt: skip

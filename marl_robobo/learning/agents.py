@@ -29,6 +29,13 @@ def greedy_action(values: np.ndarray, rng: np.random.Generator) -> int:
     return int(best[0]) if len(best) == 1 else int(rng.choice(best))
 
 
+def check_epsilon(epsilon: float) -> float:
+    """``epsilon``, or a ValueError when it is no probability."""
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
+    return epsilon
+
+
 def epsilon_greedy_action(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
     """A uniformly random action with probability ``epsilon``, else :func:`greedy_action`
     (with ``epsilon`` 0 no draw is made for it: the greedy policy's draws stay as they are)."""

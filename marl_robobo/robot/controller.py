@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
-from marl_robobo.learning import QTable, epsilon_greedy_action
+from marl_robobo.learning import QTable, check_epsilon, epsilon_greedy_action
 from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 
@@ -41,13 +41,11 @@ class TableController:
     def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0):
         if table.task not in _ENVS:
             raise ValueError(f"deploy runs the single-robot tasks {sorted(_ENVS)}; this table is for {table.task!r}")
-        if not 0.0 <= epsilon <= 1.0:
-            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon}")
         reality = dataclasses.replace(load_reality("nominal"), ir=dataclasses.replace(RealityProfile().ir, response=response))
         env = _ENVS[table.task](reality=reality, **table.metadata.get("env", {}))
         table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
         self.table, self.task, self.detector = table, env.task, env.detector
-        self.rng, self.epsilon = np.random.default_rng(seed), epsilon
+        self.rng, self.epsilon = np.random.default_rng(seed), check_epsilon(epsilon)
         self.memory: dict = {}
 
     @property
