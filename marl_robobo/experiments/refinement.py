@@ -30,13 +30,13 @@ it covers, for foraging, the food it eats per step (``foraging_measure = "food_p
 how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`); as a
 multiple of what a random walk reaches on the same maps from the same starts, minus
 ``crash_cost`` per crash; over ``starts`` episodes of ``steps`` steps on each of the stages'
-maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy. With ``epsilon``, the policy scored takes a uniformly random action at that
-share of the steps (drawn from each start's own generator): the table is chosen for a
-controller that dithers, as ``evaluate --epsilon`` and ``deploy --epsilon`` run it.
-The refined table's row for each state holds the six scores of the last time that state was
-compared, so its greedy policy is the refined one and a real-robot script reads
-it as any Q-table. (A state the rollouts never reach scores the same for all six; it keeps its
-action, a float step above the others.)
+maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy.
+With ``epsilon``, the policy scored takes a uniformly random action at that share of the steps
+(drawn from each start's own generator): the table is chosen for a controller that dithers,
+as ``evaluate --epsilon`` and ``deploy --epsilon`` run it. The refined table's row for each
+state holds the six scores of the last time that state was compared, so its greedy policy is
+the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
+reach scores the same for all six; it keeps its action, a float step above the others.)
 """
 
 from __future__ import annotations
