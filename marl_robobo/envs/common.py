@@ -71,13 +71,25 @@ def check_last_seen_steps(value) -> None:
         raise ValueError(f"last_seen_steps must be a whole number of steps >= 1 (or None: until the next sighting, the default), got {value!r}")
 
 
+def check_search_steps(value, last_seen_steps: int | None) -> None:
+    """``search_steps``, after how many steps out of view "nothing" is "nothing_searching"
+    (see :func:`~marl_robobo.tasks.perception.target_state`): longer than "last seen" lasts."""
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"search_steps must be a whole number of steps >= 1 (or None: no searching state, the default), got {value!r}")
+    if last_seen_steps is not None and value <= last_seen_steps:
+        raise ValueError(f"search_steps ({value}) must be longer than last_seen_steps ({last_seen_steps}): "
+                         "searching starts after \"last seen\" has ended")  # fmt: skip
+
+
 def controller_record(actions, ir: IRStates, blobs=None, detector=None, target: dict | None = None) -> dict:
     """What a script without this library needs to run a table: each action's wheel commands
     (and whether it spins in place half of the time), and the perception settings: the IR
     groups, priority and threshold (in simulated-response units, a distance: see
     :mod:`marl_robobo.tasks.perception` for the hardware curve's conversion), the blob settings
     and colour thresholds, and the target states' options (``target``: which outranks which,
-    how long "last seen" lasts)."""
+    how long "last seen" lasts, when searching starts)."""
     keep = ("threshold", "priority", *IRStates.GROUPS)
     record = {
         "actions": {a.name: {"left": a.left, "right": a.right, "spin": a.spin} for a in actions},

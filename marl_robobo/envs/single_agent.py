@@ -13,6 +13,7 @@ from gymnasium.error import ResetNeeded
 from marl_robobo.envs.common import (
     check_last_seen_steps,
     check_modes,
+    check_search_steps,
     close_viewer,
     controller_record,
     draw_reality,
@@ -183,7 +184,7 @@ class RoboboTaskEnv(gym.Env):
     def controller_record(self) -> dict:
         """Each action's wheel commands and the perception settings, for the table's file."""
         task = self.task
-        target = {"priority": task.priority, "last_seen_steps": task.last_seen_steps} if task.needs_camera else None
+        target = {"priority": task.priority, "last_seen_steps": task.last_seen_steps, "search_steps": task.search_steps} if task.needs_camera else None
         return controller_record(task.actions, task.ir, getattr(task, "blobs", None), self.detector, target)
 
 
@@ -346,7 +347,10 @@ class ForagingEnv(RoboboTaskEnv):
     until the next one by default, so that "nothing" is only met before the first; with
     ``last_seen_steps=k``, for k steps, and then the robot is in "nothing" again, where a
     table can learn to drive off and look elsewhere (among obstacles, turning on the spot
-    towards food that went out of view does not find food hidden behind them).
+    towards food that went out of view does not find food hidden behind them). With
+    ``search_steps=k`` (longer than ``last_seen_steps``), ``Discrete(13)``: state 12,
+    ``nothing_searching`` (reward -5, as "nothing"), once no food has been in view for more
+    than k steps, where a table that scans on the spot in "nothing" can learn to drive on.
 
     ``features``: ``Box(0, high, (12,), float32)``: the eight IR readings, then whether a
     green blob is seen, its centroid x and y (shares of the frame) and its area share.
@@ -366,7 +370,7 @@ class ForagingEnv(RoboboTaskEnv):
 
     ## Arguments
     ``scenario`` (default ``"foraging"``), ``observation``, ``max_steps``, ``ir_threshold``,
-    ``food_reward``, ``close_area``, ``target_priority``, ``last_seen_steps``, ``render_mode``, ``reality`` and
+    ``food_reward``, ``close_area``, ``target_priority``, ``last_seen_steps``, ``search_steps``, ``render_mode``, ``reality`` and
     ``reality_ranges`` (as in :class:`ObstacleAvoidanceEnv`).
     """
 
@@ -380,12 +384,14 @@ class ForagingEnv(RoboboTaskEnv):
         close_area: float = 0.02,
         target_priority: str = "target",
         last_seen_steps: int | None = None,
+        search_steps: int | None = None,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         check_last_seen_steps(last_seen_steps)
+        check_search_steps(search_steps, last_seen_steps)
         if sc.food.count == 0:
             raise ValueError(f"{sc.source}: a foraging scenario needs food (food.count > 0)")
         if target_priority not in ("target", "obstacle_ahead"):
@@ -393,5 +399,5 @@ class ForagingEnv(RoboboTaskEnv):
         reality = load_reality(reality)
         ir = ir_states(reality.scenario_for(sc), ir_threshold)
         task = Foraging(ir=ir, blobs=BlobStates(close_area=close_area), food_reward=food_reward, priority=target_priority,
-                       last_seen_steps=last_seen_steps)  # fmt: skip
+                        last_seen_steps=last_seen_steps, search_steps=search_steps)  # fmt: skip
         super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

@@ -161,7 +161,7 @@ class BlobStates:
 
 
 def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Blob | None, memory: dict,
-                 priority: str = "target", last_seen_steps: int | None = None) -> int:  # fmt: skip
+                 priority: str = "target", last_seen_steps: int | None = None, search_steps: int | None = None) -> int:  # fmt: skip
     """The 12-state table shared by foraging and predator-prey, as an index:
 
     0-2 target far left/centre/right, 3-5 target close left/centre/right, 6-8 object
@@ -174,6 +174,11 @@ def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Bl
     lasts until the next sighting, so "nothing" is only met before the first one; with
     ``last_seen_steps=k`` it lasts k steps, and after that the robot is in "nothing" again,
     where a table can learn to go and look elsewhere rather than turn on the spot.
+
+    With ``search_steps=k`` a 13th state, 12 "nothing_searching", takes over from "nothing"
+    once the target has been out of view for more than k steps (or was never seen in k): a
+    table that scans on the spot in "nothing" can learn to drive on from there, and a reactive
+    table is not left scanning forever where nothing can be seen.
     """
     if blob is not None:
         memory["last_seen"], memory["since"] = (Side.LEFT if blob.x < 0.5 else Side.RIGHT), 0
@@ -188,11 +193,13 @@ def target_state(ir: IRStates, blobs: BlobStates, readings: np.ndarray, blob: Bl
         return 6 + (int(obstacle) - 1)
     last = memory.get("last_seen")
     if last is None or (last_seen_steps is not None and memory["since"] > last_seen_steps):
-        return 11
+        return 12 if search_steps is not None and memory["since"] > search_steps else 11
     return 9 if last == Side.LEFT else 10
 
 
-def target_states(target: str) -> tuple[str, ...]:
-    """The labels of :func:`target_state`, the target named ``target``."""
+def target_states(target: str, searching: bool = False) -> tuple[str, ...]:
+    """The labels of :func:`target_state`, the target named ``target``; with ``searching``,
+    the 13th state that ``search_steps`` adds."""
     seen = [f"{target}_{d}_{s}" for d in ("far", "close") for s in ("left", "centre", "right")]
-    return (*seen, "object_front", "object_left", "object_right", "nothing_last_seen_left", "nothing_last_seen_right", "nothing")
+    searched = ("nothing_searching",) if searching else ()
+    return (*seen, "object_front", "object_left", "object_right", "nothing_last_seen_left", "nothing_last_seen_right", "nothing", *searched)

@@ -49,6 +49,9 @@ _MEMORY_BAD_DECISIONS = {(7, "up_left"), (7, "back_right"), (8, "up_right"), (8,
 
 FORAGING_STATES: tuple[str, ...] = target_states("target")
 FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
+#: With ``search_steps``: "nothing" for longer than that, paid as "nothing" is.
+FORAGING_SEARCH_STATES: tuple[str, ...] = target_states("target", searching=True)
+FORAGING_SEARCH_REWARDS: tuple[float, ...] = (*FORAGING_REWARDS, FORAGING_REWARDS[-1])
 
 
 class StepFacts(NamedTuple):
@@ -135,7 +138,9 @@ class Foraging:
     """Task 2: 12 camera and IR states, 6 move actions, rewards for seeing food close.
 
     A visible target wins over an obstacle (food lies by walls too); the memory keeps the side
-    where food was last seen. ``food_reward`` (0 in the paper) adds a term per item eaten.
+    where food was last seen. ``food_reward`` (0 in the paper) adds a term per item eaten. With
+    ``search_steps``, the states and rewards are the 13 of ``FORAGING_SEARCH_STATES`` and
+    ``FORAGING_SEARCH_REWARDS``.
     """
 
     ir: IRStates = IRStates()
@@ -143,6 +148,7 @@ class Foraging:
     food_reward: float = 0.0
     priority: str = "target"  # or "obstacle_ahead": an obstacle ahead (front, front-left or -right) outranks food in view
     last_seen_steps: int | None = None  # steps "last seen" lasts after food leaves view (None: until the next sighting)
+    search_steps: int | None = None  # steps out of view after which "nothing" is "nothing_searching" (None: never)
     colour: str = "green"
     name: str = "foraging"
     states: tuple[str, ...] = FORAGING_STATES
@@ -150,8 +156,13 @@ class Foraging:
     state_rewards: tuple[float, ...] = FORAGING_REWARDS
     needs_camera: bool = True
 
+    def __post_init__(self):
+        if self.search_steps is not None and self.states == FORAGING_STATES:
+            object.__setattr__(self, "states", FORAGING_SEARCH_STATES)
+            object.__setattr__(self, "state_rewards", FORAGING_SEARCH_REWARDS)
+
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
-        return target_state(self.ir, self.blobs, readings, blob, memory, self.priority, self.last_seen_steps)
+        return target_state(self.ir, self.blobs, readings, blob, memory, self.priority, self.last_seen_steps, self.search_steps)
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}

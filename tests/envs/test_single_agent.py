@@ -97,10 +97,27 @@ def test_bad_arguments_are_clear_errors():
     for bad in (0, 2.5, True, "15"):
         with pytest.raises(ValueError, match="last_seen_steps must be a whole number of steps >= 1"):
             ForagingEnv(last_seen_steps=bad)
+        with pytest.raises(ValueError, match="search_steps must be a whole number of steps >= 1"):
+            ForagingEnv(search_steps=bad)
+    with pytest.raises(ValueError, match=r"search_steps \(15\) must be longer than last_seen_steps \(15\)"):
+        ForagingEnv(last_seen_steps=15, search_steps=15)
     env = ObstacleAvoidanceEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         env.step(9)
+
+
+def test_search_steps_adds_a_searching_state():
+    """``search_steps`` makes the observation space 13 states, and a robot that circles where
+    it sees no food reaches the 13th; the option is in the table's controller record."""
+    env = ForagingEnv("gen_foraging", last_seen_steps=2, search_steps=4)
+    check_env(env)
+    assert env.observation_space == gym.spaces.Discrete(13) and env.task.states[12] == "nothing_searching"
+    env.reset(seed=0)
+    states = [env.step(4)[0] for _ in range(300)]  # back_right: circles on the spot
+    assert 12 in states and 11 in states
+    assert env.controller_record()["target"]["search_steps"] == 4
+    assert ForagingEnv().controller_record()["target"]["search_steps"] is None
 
 
 def test_render_gives_the_top_down_view_and_camera():

@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+from marl_robobo.envs import ForagingEnv
 from marl_robobo.learning import QTable
 from marl_robobo.robot.controller import TableController
 from marl_robobo.robot.deploy import Deployment, Limits, StaleData
@@ -68,6 +69,21 @@ def test_a_dithering_controller_leaves_its_greedy_action_at_its_share_of_the_ste
     assert abs(np.mean([a not in plain for a in actions]) - 0.4 * 5 / 6) < 0.03
     with pytest.raises(ValueError, match="epsilon"):
         TableController(turn_away_table(tmp_path), epsilon=1.5)
+
+
+def test_a_searching_foraging_table_drives_on_when_nothing_has_been_seen_for_long(tmp_path):
+    """A table trained with ``search_steps`` keeps its 13th state on the robot: the controller
+    counts the steps without food in view as the environment does."""
+    env = ForagingEnv(last_seen_steps=2, search_steps=4)
+    actions = [a.name for a in env.task.actions]
+    values = np.zeros((len(env.task.states), len(actions)))
+    values[env.task.states.index("nothing"), actions.index("back_right")] = 1.0
+    values[env.task.states.index("nothing_searching"), actions.index("forwards")] = 1.0
+    QTable("foraging", env.task.states, actions, values, metadata={"env": {"last_seen_steps": 2, "search_steps": 4}}).save(tmp_path / "q.json")
+    controller = TableController(QTable.load(tmp_path / "q.json"))
+    decisions = [controller.decide(np.zeros(8), np.zeros((48, 64, 3), np.uint8)) for _ in range(6)]
+    assert [d.state_name for d in decisions] == ["nothing"] * 4 + ["nothing_searching"] * 2
+    assert [d.action for d in decisions] == ["back_right"] * 4 + ["forwards"] * 2
 
 
 def robobopy_connect(rob, timeout: float = 10.0) -> None:

@@ -6,7 +6,16 @@ import pytest
 
 from marl_robobo.sim import BlobDetector, World
 from marl_robobo.tasks.perception import BlobStates, IRStates
-from marl_robobo.tasks.single import FORAGING_REWARDS, FORAGING_STATES, OA_REWARDS, OA_STATES, Foraging, ObstacleAvoidance
+from marl_robobo.tasks.single import (
+    FORAGING_REWARDS,
+    FORAGING_SEARCH_REWARDS,
+    FORAGING_SEARCH_STATES,
+    FORAGING_STATES,
+    OA_REWARDS,
+    OA_STATES,
+    Foraging,
+    ObstacleAvoidance,
+)
 
 OA = ObstacleAvoidance()
 
@@ -127,6 +136,26 @@ def test_last_seen_can_expire_after_a_number_of_steps(make_scenario):
     assert [foraging_state(make_scenario, 0.3, 1.0, forever) for _ in range(5)] == ["nothing_last_seen_right"] * 5
     assert foraging_state(make_scenario, 1.8, 0.65, memory, task=task) == "target_far_right"  # a sighting starts it again
     assert foraging_state(make_scenario, 0.3, 1.0, memory, task=task) == "nothing_last_seen_right"
+
+
+def test_searching_takes_over_from_nothing_after_a_number_of_steps(make_scenario):
+    """With ``search_steps=k``, "nothing" becomes "nothing_searching" once the target has been
+    out of view for more than k steps, or was never seen in k; a sighting starts it again, and
+    an obstacle still wins over it."""
+    task = Foraging(last_seen_steps=2, search_steps=4)
+    memory = {}
+    assert foraging_state(make_scenario, 1.8, 1.35, memory, task=task) == "target_far_left"
+    behind = [foraging_state(make_scenario, 0.3, 1.0, memory, task=task) for _ in range(6)]
+    assert behind == ["nothing_last_seen_left"] * 2 + ["nothing"] * 2 + ["nothing_searching"] * 2
+    assert foraging_state(make_scenario, 1.8, 0.65, memory, task=task) == "target_far_right"
+    assert foraging_state(make_scenario, 0.3, 1.0, memory, task=task) == "nothing_last_seen_right"
+    never = {}
+    assert [foraging_state(make_scenario, 0.3, 1.0, never, task=task) for _ in range(5)] == ["nothing"] * 4 + ["nothing_searching"]
+    world = World(make_scenario(box_at(0, 0.2)), seed=0)
+    world.reset()
+    assert task.states[task.state(world.ir().readings[0], None, never)] == "object_front"
+    assert task.states == FORAGING_SEARCH_STATES and task.state_rewards == FORAGING_SEARCH_REWARDS
+    assert dict(zip(task.states, task.state_rewards)) == {**dict(zip(FORAGING_STATES, FORAGING_REWARDS)), "nothing_searching": -5}
 
 
 def test_foraging_object_states_come_from_the_ir(make_scenario):
