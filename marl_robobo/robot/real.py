@@ -3,8 +3,8 @@
 robobopy (the manufacturer's client, ``pip install 'marl_robobo[robot]'``) calls ``sys.exit``
 when a send fails, re-raises errors in its socket thread and waits without timeouts. Here:
 
-- connecting waits at most ``timeout`` seconds, and a failed send is a :class:`RobotLinkError`,
-  never an exit;
+- connecting waits at most ``timeout`` seconds, around a race in robobopy 1.5's ``connect()``
+  (:func:`wait_connected`), and a failed send is a :class:`RobotLinkError`, never an exit;
 - every status is stamped when it arrives, so the age of the IR readings and of the frame is
   known (:meth:`RealRobobo.ir_age`, :meth:`RealRobobo.frame_age`);
 - wheels are driven by timed, non-blocking moves only (:meth:`RealRobobo.drive`): a robot whose
@@ -84,6 +84,28 @@ class VideoStream:
             self._socket.close()
 
 
+def wait_connected(remote, connecting: threading.Thread, timeout: float) -> bool:
+    """Wait up to ``timeout`` s for robobopy's ``connect()``, running in ``connecting`` on
+    ``remote`` (a ``Robobo``'s ``rem``), and say whether the link is up. robobopy 1.5's
+    ``wsStartup`` marks the link CONNECTING only after it has started the socket's thread, so
+    when the handshake is over first (a fast network, a loaded computer) the CONNECTED that
+    its ``on_open`` set is overwritten and ``connect()`` would wait forever. While it waits, a
+    link whose handshake has been over for half a second (its socket connected: ``on_open``,
+    which sends the password, runs right after the handshake) is marked CONNECTED again, as
+    ``on_open`` does."""
+    from robobopy.utils.ConnectionState import ConnectionState
+
+    deadline, stuck_since = time.monotonic() + timeout, None
+    while connecting.is_alive() and time.monotonic() < deadline:
+        connecting.join(0.05)
+        ws = getattr(remote, "ws", None)
+        if ws is not None and ws.sock is not None and ws.sock.connected and remote.connectionState == ConnectionState.CONNECTING:
+            stuck_since = time.monotonic() if stuck_since is None else stuck_since
+            if time.monotonic() - stuck_since >= 0.5:
+                remote.connectionState = ConnectionState.CONNECTED
+    return remote.connectionState == ConnectionState.CONNECTED
+
+
 class RealRobobo(IRobobo):
     """A Robobo at ``host`` (robot ``robot_id``: ports 40404 + 10 k and 40405 + 10 k)."""
 
@@ -115,10 +137,9 @@ class RealRobobo(IRobobo):
             remote.processMessage, remote._stamped = stamped, True
         connecting = threading.Thread(target=self._connect_quietly, name="robobo-connect", daemon=True)
         connecting.start()
-        connecting.join(self.timeout)
-        from robobopy.utils.ConnectionState import ConnectionState
+        if not wait_connected(remote, connecting, self.timeout):
+            from robobopy.utils.ConnectionState import ConnectionState
 
-        if remote.connectionState != ConnectionState.CONNECTED:
             remote.connectionState = ConnectionState.DISCONNECTED  # ends robobopy's wait loop
             raise RobotLinkError(f"no Robobo answered at {self.host}:{wire.control_port(self.robot_id)} "
                                  f"within {self.timeout:g} s")  # fmt: skip

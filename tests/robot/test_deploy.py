@@ -19,7 +19,7 @@ from marl_robobo.learning import QTable
 from marl_robobo.robot.controller import TableController
 from marl_robobo.robot.deploy import Deployment, Limits, StaleData
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
-from marl_robobo.robot.real import RealRobobo, RobotLinkError
+from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
 from marl_robobo.tasks.single import OA_STATES
 
 robobopy = pytest.importorskip("robobopy.Robobo")
@@ -87,21 +87,11 @@ def test_a_searching_foraging_table_drives_on_when_nothing_has_been_seen_for_lon
 
 
 def robobopy_connect(rob, timeout: float = 10.0) -> None:
-    """``rob.connect()``, around a race in robobopy 1.5: ``wsStartup`` marks the link
-    CONNECTING only after it has started the socket's thread, so when the handshake with a
-    local server is over first (a loaded machine), the CONNECTED that ``on_open`` set is
-    overwritten and ``connect()`` waits forever. While it waits, a link whose handshake is
-    over (its socket connected) is marked CONNECTED again, as ``on_open`` does."""
-    from robobopy.utils.ConnectionState import ConnectionState
-
+    """``rob.connect()``, around robobopy 1.5's race (see :func:`~marl_robobo.robot.real.wait_connected`)."""
     thread = threading.Thread(target=rob.connect, daemon=True)
     thread.start()
-    deadline = time.monotonic() + timeout
-    while thread.is_alive() and time.monotonic() < deadline:
-        thread.join(0.1)
-        ws = getattr(rob.rem, "ws", None)
-        if ws is not None and ws.sock is not None and ws.sock.connected and rob.rem.connectionState == ConnectionState.CONNECTING:
-            rob.rem.connectionState = ConnectionState.CONNECTED
+    assert wait_connected(rob.rem, thread, timeout), "robobopy's connect() did not connect"
+    thread.join(timeout)
     assert not thread.is_alive(), "robobopy's connect() did not return"
 
 
@@ -143,6 +133,27 @@ def test_the_adapter_reads_statuses_and_frames_with_their_ages(fake_factory):
         robot.drive(30, -30, 0.4)
         time.sleep(0.2)
         assert fake.commands[-1][1:] == (30, -30, 0.4)
+    finally:
+        robot.close()
+
+
+def test_the_adapter_connects_when_the_handshake_beats_robobopy(fake_factory, monkeypatch):
+    """robobopy's race, forced: its main thread stalls for a second after starting the socket's
+    thread (as on a loaded computer), so the handshake is over before it marks the link
+    CONNECTING. Its own connect() would wait forever; the adapter connects and reads."""
+    import robobopy.remotelib
+
+    def stalled_print(*args, **kwargs):
+        if args and args[0] == "Connecting":
+            time.sleep(1.0)
+
+    monkeypatch.setattr(robobopy.remotelib, "print", stalled_print, raising=False)
+    robot = connect(fake_factory(speed=1.0))
+    try:
+        deadline = time.monotonic() + 3
+        while not np.isfinite(robot.ir_age()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(robot.read_irs()) == 8 and np.isfinite(robot.ir_age())
     finally:
         robot.close()
 
