@@ -65,9 +65,13 @@ def draw_reality(world, task, profile: RealityProfile, ranges: RealityRanges, rn
     return task, drawn
 
 
+def _whole_steps(value) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int) and value >= 1
+
+
 def check_last_seen_steps(value) -> None:
     """``last_seen_steps``, how long "last seen" lasts (see :func:`~marl_robobo.tasks.perception.target_state`)."""
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+    if value is not None and not _whole_steps(value):
         raise ValueError(f"last_seen_steps must be a whole number of steps >= 1 (or None: until the next sighting, the default), got {value!r}")
 
 
@@ -76,7 +80,7 @@ def check_search_steps(value, last_seen_steps: int | None) -> None:
     (see :func:`~marl_robobo.tasks.perception.target_state`): longer than "last seen" lasts."""
     if value is None:
         return
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+    if not _whole_steps(value):
         raise ValueError(f"search_steps must be a whole number of steps >= 1 (or None: no searching state, the default), got {value!r}")
     if last_seen_steps is not None and value <= last_seen_steps:
         raise ValueError(f"search_steps ({value}) must be longer than last_seen_steps ({last_seen_steps}): "
