@@ -106,7 +106,8 @@ class PredatorPreyEnv(ParallelEnv):
     (so that tensor-based libraries read them): ``state``, ``ir`` (the eight readings),
     ``sees_target``, ``sees_target_close``, the target blob as in the single-robot envs
     (``blob_x``, ``blob_y``, ``blob_area``, shares of the frame, 0 when none is seen),
-    ``captures`` (prey caught by this predator in the step) and ``reward_<term>`` for each of
+    ``captures`` (prey caught by this predator in the step), ``touching`` (whether the robot
+    touched a wall or an obstacle in the step; 0 at reset) and ``reward_<term>`` for each of
     the agent's reward terms (0 at reset). The readable extras (the state's name, the target blob, the
     reward terms, the randomization's draws) are in ``describe(agent)``.
 
@@ -253,10 +254,10 @@ class PredatorPreyEnv(ParallelEnv):
         infos = {a: self._agent_info(a, 0) for a in self.agents}
         return observations, infos
 
-    def _agent_info(self, agent: str, captures: int) -> dict:
+    def _agent_info(self, agent: str, captures: int, touching: bool = False) -> dict:
         readings, blob, state = self._sensed[self.robot_of[agent]]
         info = {"state": int(state), "ir": readings.astype(np.float64), "sees_target": state in SEEN,
-                "sees_target_close": state in SEEN_CLOSE, "captures": captures, "blob_x": blob.x if blob else 0.0,
+                "sees_target_close": state in SEEN_CLOSE, "captures": captures, "touching": bool(touching), "blob_x": blob.x if blob else 0.0,
                 "blob_y": blob.cy / blob.frame_height if blob else 0.0, "blob_area": blob.area_fraction if blob else 0.0}  # fmt: skip
         info.update({f"reward_{name}": float(value) for name, value in self._terms[agent].items()})
         return info
@@ -337,7 +338,7 @@ class PredatorPreyEnv(ParallelEnv):
             rewards[agent] = float(sum(terms.values()))
             truncations[agent] = self._steps >= self.max_cycles
             self._terms[agent] = terms
-            infos[agent] = self._agent_info(agent, captures.get(robot, 0))
+            infos[agent] = self._agent_info(agent, captures.get(robot, 0), events.touched_solid(robot))
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
         return observations, rewards, terminations, truncations, infos
 

@@ -189,8 +189,6 @@ def check_protocol(protocol: Protocol) -> None:
     if protocol.evaluation.epsilon and protocol.task == "predator_prey":
         raise ScenarioError(source, "evaluation.epsilon", "none for predator-prey: a dithering evaluation is for the single-robot tasks",
                             protocol.evaluation.epsilon)  # fmt: skip
-    if protocol.refine.active and protocol.task == "predator_prey":
-        raise ScenarioError(source, "refine", "no [refine] table: rollout refinement is for the single-robot tasks")
     for key, spec in (("refine", protocol.refine), ("refine.polish", protocol.refine.polish)):
         if spec.foraging_measure != RefineSpec.foraging_measure and protocol.task != "foraging":
             raise ScenarioError(source, f"{key}.foraging_measure", "the default (food_per_step): the measure is for foraging protocols",
@@ -206,10 +204,15 @@ def check_protocol(protocol: Protocol) -> None:
     for scenario in dict.fromkeys([*(s.scenario for s in protocol.stages), *protocol.evaluation.scenarios, *protocol.refine.scenarios,
                                    *protocol.refine.polish.scenarios]):
         try:
-            make_env(protocol, scenario, 1).close()
+            env = make_env(protocol, scenario, 1)
         except (ValueError, KeyError) as err:
             raise ScenarioError(source, "env", f"options the {protocol.task} environment accepts on {scenario} "
                                 f"({err.args[0] if err.args else err})") from None  # fmt: skip
+        agents = getattr(env, "possible_agents", None)
+        env.close()
+        if protocol.refine.active and agents is not None and agents != ["predator_0"]:
+            raise ScenarioError(source, "refine", "no [refine] table where more than one robot learns: the chase's refinement is "
+                                f"for one predator against scripted prey, and {scenario} has {', '.join(agents)}")  # fmt: skip
 
 
 def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):

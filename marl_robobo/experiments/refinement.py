@@ -27,7 +27,9 @@ protocol's ``[refine]`` table turns this on:
 
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
-how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`); as a
+how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`), for the
+chase, how soon the predator catches its scripted prey (:class:`ChaseScorer`; a protocol whose
+prey learns too, or with more than one predator, has no refinement); as a
 multiple of what a random walk reaches on the same maps from the same starts, minus
 ``crash_cost`` per crash; over ``starts`` episodes of ``steps`` steps on each of the stages'
 maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy.
@@ -143,11 +145,7 @@ class PolicyScorer:
         rng = np.random.default_rng(seed)
         crashes = eaten = steps = 0
         for steps in range(1, self.steps + 1):
-            if policy is not None and not (self.epsilon and rng.random() < self.epsilon):
-                action = policy[state]
-            else:
-                action = int(rng.integers(env.action_space.n))
-            state, _, terminated, truncated, info = env.step(action)
+            state, _, terminated, truncated, info = env.step(self._action(policy, state, rng, env.action_space.n))
             crashes += bool(info["crash"])
             eaten += info.get("food_eaten", 0)
             if terminated or truncated:
@@ -156,6 +154,48 @@ class PolicyScorer:
             count = env.scenario.food.count
             return (steps if eaten >= count else steps * count / max(eaten, 1)), crashes
         return (eaten / steps if env.scenario.food.count else env.coverage.share), crashes
+
+    def _action(self, policy: tuple[int, ...] | None, state: int, rng: np.random.Generator, n_actions: int) -> int:
+        """The policy's action in ``state``, or a uniformly random one: always without a policy,
+        at ``epsilon`` of the steps with one."""
+        if policy is not None and not (self.epsilon and rng.random() < self.epsilon):
+            return policy[state]
+        return int(rng.integers(n_actions))
+
+
+class ChaseScorer(PolicyScorer):
+    """Scores a predator's deterministic policies in the chase, the prey scripted: an episode
+    measures the steps until every prey is caught (an episode that does not get there counts
+    its whole length, ``steps``)
+    and the crashes (contacts with a wall or an obstacle begun); a policy's score on a map is a
+    random walk's mean time over the starts divided by its own, less ``crash_cost`` times its
+    mean crashes per episode, as :class:`PolicyScorer` scores the time to eat all the food. The
+    environments' one agent is the policy's predator."""
+
+    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, foraging_measure: str = "food_per_step",
+                 epsilon: float = 0.0):  # fmt: skip
+        for env in envs:
+            if len(env.possible_agents) != 1:
+                raise ValueError(f"a chase is scored with one learning agent, the prey scripted; {env.scenario.name} has "
+                                 f"{env.possible_agents}")  # fmt: skip
+        super().__init__(envs, start_seeds, steps, crash_cost, "steps_to_all_food", epsilon)
+
+    def _timed(self, env) -> bool:
+        return True
+
+    def _episode(self, env, seed: int, policy: tuple[int, ...] | None) -> tuple[float, int]:
+        observations, _ = env.reset(seed=seed)
+        (agent,) = env.possible_agents
+        rng = np.random.default_rng(seed)
+        crashes, touching = 0, False
+        for steps in range(1, self.steps + 1):
+            action = self._action(policy, int(observations[agent]), rng, env.action_space(agent).n)
+            observations, _, _, _, infos = env.step({agent: action})
+            crashes += infos[agent]["touching"] and not touching
+            touching = infos[agent]["touching"]
+            if not env.agents:
+                break
+        return (steps if env.captured == len(env.prey) else self.steps), crashes
 
 
 def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None,

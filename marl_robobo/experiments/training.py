@@ -20,7 +20,7 @@ import pandas as pd
 
 from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
 from marl_robobo.experiments.protocols import Protocol, make_env
-from marl_robobo.experiments.refinement import PolicyScorer, RefineSpec, polish, refine
+from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, RefineSpec, polish, refine
 from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, locked, open_run, table_file
 from marl_robobo.experiments.single_agent import run_epoch
 from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
@@ -194,7 +194,8 @@ def _scorer(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer:
     """The rollouts a :class:`RefineSpec` or its polish scores policies on: ``spec.starts``
     start poses drawn from ``seed``'s ``stream``, on ``spec.scenarios`` or else every stage's."""
     scenarios = list(spec.scenarios) or list(dict.fromkeys(stage.scenario for stage in protocol.stages))
-    return PolicyScorer([make_env(protocol, name, spec.steps) for name in scenarios],
+    scorer = ChaseScorer if protocol.task == "predator_prey" else PolicyScorer
+    return scorer([make_env(protocol, name, spec.steps) for name in scenarios],
                         [epoch_seed(seed, j, stream) for j in range(spec.starts)], spec.steps, spec.crash_cost, spec.foraging_measure,
                         spec.epsilon)  # fmt: skip
 
@@ -210,6 +211,7 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
         _restore(run, checkpoint)
         return pd.read_csv(run.metrics)
     spec, plain = protocol.refine, dataclasses.replace(protocol, refine=RefineSpec())
+    agent = "predator_0" if protocol.task == "predator_prey" else SINGLE  # the one learning agent (checked with the protocol)
     frames, tables = [], []
     for k in range(spec.restarts):
         left = None if stop_after is None else stop_after - k * protocol.total_epochs
@@ -222,7 +224,7 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
         frames.append(metrics.assign(seed=seed, restart=k))
         if len(metrics) < protocol.total_epochs:
             break
-        tables.append(load_tables(restart_dir.path)[SINGLE])
+        tables.append(load_tables(restart_dir.path)[agent])
     if not frames:
         return pd.DataFrame()
     metrics = pd.concat(frames, ignore_index=True)
@@ -240,8 +242,8 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
         table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar)
         bar.close()
         comparisons = pd.concat([comparisons, polished], ignore_index=True)
-    table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0]))
+    table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0], agent))
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
-    _commit(run, protocol.total_epochs, {SINGLE: table}, metrics.to_dict("records"), refined=True)
+    _commit(run, protocol.total_epochs, {agent: table}, metrics.to_dict("records"), refined=True)
     (run.path / "refine_state.json").unlink(missing_ok=True)
     return metrics

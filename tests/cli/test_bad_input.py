@@ -45,7 +45,7 @@ FILES = {
     "p_env_unknown.toml": PROTOCOL + "\n[env]\nir_treshold = 8.0\n",
     "p_env_type.toml": PROTOCOL + '\n[env]\nir_threshold = "near"\n',
     "p_env_value.toml": PROTOCOL + '\n[env]\nir_priority = "sideways"\n',
-    "p_refine_pp.toml": (builtin_dir() / "protocols" / "predator_prey.toml").read_text() + "\n[refine]\nrestarts = 2\n",
+    "p_refine_pp.toml": (builtin_dir() / "protocols" / "predator_prey_cotrain.toml").read_text() + "\n[refine]\nrestarts = 2\n",
 }
 
 EVAL = ["evaluate", "obstacle_avoidance", "--scenario", "oa_walls", "--episodes", "1", "--steps", "5"]
@@ -104,7 +104,7 @@ CASES = [
     ("an unknown protocol env option", ["train", "p_env_unknown.toml"], "env.ir_treshold: expected an option of the obstacle_avoidance environment"),
     ("a mistyped protocol env option", ["train", "p_env_type.toml"], "env.ir_threshold: expected a number, got 'near'"),
     ("a protocol env value refused", ["train", "p_env_value.toml"], "p_env_value.toml: env: expected options the obstacle_avoidance environment accepts"),
-    ("refinement of a chase", ["train", "p_refine_pp.toml"], "refine: expected no [refine] table"),
+    ("refinement of a co-trained chase", ["train", "p_refine_pp.toml"], "refine: expected no [refine] table where more than one robot learns"),
     ("a table with a baseline", [*RANDOM, "--table", "nan.json"], "--table is for --policy learned"),
     ("a sweep value the protocol refuses", ["sweep", "foraging", "--set", "alpha=0,0.1", "--seeds", "0", "--out", "sw"], "learning.alpha: expected a learning rate in (0, 1]"),
     ("a sweep env value of the wrong type", ["sweep", "foraging", "--set", "ir_threshold=near", "--seeds", "0", "--out", "sw"], "env.ir_threshold: expected a number, got 'near'"),

@@ -100,6 +100,7 @@ def test_predator_terms_for_capture_walls_and_obstacles():
         terms = {k.removeprefix("reward_"): v for k, v in infos["predator_0"].items() if k.startswith("reward_")}
         assert terms == described["reward_terms"]
         seen.append((described["state_name"], terms, rewards["predator_0"]))
+        assert infos["predator_0"]["touching"] == (terms["collision"] != 0.0)  # the contact the collision term pays
     in_front = [terms for state, terms, _ in seen if state == "object_front"]
     assert in_front and all(terms["obstacle"] == -10.0 for terms in in_front)
     assert all(terms["obstacle"] == 0.0 for state, terms, _ in seen if not state.startswith("object"))

@@ -10,11 +10,13 @@ import pytest
 from marl_robobo.analysis import load_runs
 from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
 from marl_robobo.experiments.protocols import load_protocol
-from marl_robobo.experiments.refinement import PolicyScorer, polish, refine
+from marl_robobo.envs.predator_prey_v0 import parallel_env
+from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, polish, refine
+from marl_robobo.experiments.runs import load_tables
 from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
 from marl_robobo.sim import ScenarioError
-from marl_robobo.tasks.actions import MOVE_ACTIONS
+from marl_robobo.tasks.actions import CHASE_ACTIONS, MOVE_ACTIONS
 from marl_robobo.tasks.single import OA_STATES
 
 ACTIONS = [a.name for a in MOVE_ACTIONS]
@@ -184,12 +186,68 @@ def test_a_refined_run_resumes_as_an_uninterrupted_one(tmp_path):
     pd.testing.assert_frame_equal(alone, whole[whole.restart == 0].drop(columns="restart"))
 
 
-def test_refinement_is_refused_for_predator_prey(tmp_path):
+CHASE = ["up_left", "forwards", "up_right"] * 2 + ["backwards", "up_right", "up_left", "up_left", "up_right", "turn_ccw_or_forwards"]
+FLEEING = ["backwards"] * 12  # backs away from everything
+
+
+def chase_rollout(env, seed: int, policy: list[int] | None, steps: int) -> tuple[int, int]:
+    """Steps until the prey is caught (``steps`` when it is not) and the contacts with walls or
+    obstacles begun, of one episode; a random walk when ``policy`` is None."""
+    observations, _ = env.reset(seed=seed)
+    rng, crashes, touching = np.random.default_rng(seed), 0, False
+    for t in range(1, steps + 1):
+        state = int(observations["predator_0"])
+        observations, _, _, _, infos = env.step({"predator_0": policy[state] if policy else int(rng.integers(6))})
+        crashes, touching = crashes + (infos["predator_0"]["touching"] and not touching), infos["predator_0"]["touching"]
+        if not env.agents:
+            return (t if env.captured else steps), crashes
+    return steps, crashes
+
+
+def test_a_chase_scores_how_soon_the_predator_catches_its_prey():
+    env, starts, steps = parallel_env(scenario="predator_prey", max_cycles=300), [0, 1, 2], 300
+    score = ChaseScorer([env], starts, steps, crash_cost=0.1)
+    names = [a.name for a in CHASE_ACTIONS]
+    chasing, fleeing = [names.index(a) for a in CHASE], [names.index(a) for a in FLEEING]
+    walk = np.mean([chase_rollout(env, s, None, steps)[0] for s in starts])
+    for policy in (chasing, fleeing):
+        runs = np.array([chase_rollout(env, s, policy, steps) for s in starts])
+        assert score(policy) == pytest.approx(walk / runs[:, 0].mean() - 0.1 * runs[:, 1].mean())
+    assert score(chasing) > 1 > score(fleeing)
+    caught = [chase_rollout(env, s, chasing, steps)[0] for s in starts]
+    assert max(caught) < steps  # the chasing policy catches the wanderer from every start
+
+
+def test_a_chase_is_refined_only_with_one_learning_predator(tmp_path):
+    with pytest.raises(ValueError, match="one learning agent"):
+        ChaseScorer([parallel_env(scenario="predator_prey_learning")], [0], 10, crash_cost=0.0)
     path = tmp_path / "chase.toml"
-    path.write_text('name = "x"\ntask = "predator_prey"\n[[stages]]\nscenario = "predator_prey"\nepochs = 1\nsteps = 5\n'
+    path.write_text('name = "x"\ntask = "predator_prey"\n[[stages]]\nscenario = "predator_prey_learning"\nepochs = 1\nsteps = 5\n'
                     "[refine]\nrestarts = 2\n")  # fmt: skip
-    with pytest.raises(ScenarioError, match="refine"):
+    with pytest.raises(ScenarioError, match="refine.*prey_0"):
         load_protocol(path)
+
+
+def tiny_refined_chase():
+    protocol = load_protocol("predator_prey_general").scaled(epochs=1, steps=40)
+    refine = dataclasses.replace(protocol.refine, restarts=2, rounds=1, starts=1, steps=60, scenarios=("predator_prey",))
+    return dataclasses.replace(protocol, stages=protocol.stages[:1], refine=refine)
+
+
+def test_a_refined_chase_keeps_the_predators_table_and_resumes_as_an_uninterrupted_run(tmp_path):
+    whole = train(tiny_refined_chase(), seed=3, out_dir=tmp_path / "whole", progress=False)
+    assert sorted(whole.restart.unique()) == [0, 1]
+    cut = train(tiny_refined_chase(), seed=3, out_dir=tmp_path / "cut", progress=False, stop_after=1)  # after restart 0
+    assert len(cut) == 1 and not (tmp_path / "cut" / "q_table_predator_0.json").exists()
+    resumed = train(tiny_refined_chase(), seed=3, out_dir=tmp_path / "cut", progress=False)
+    pd.testing.assert_frame_equal(whole, resumed)
+    a, b = (load_tables(tmp_path / d)["predator_0"] for d in ("whole", "cut"))
+    assert np.array_equal(a.values, b.values) and a.metadata["refined"] == b.metadata["refined"]
+    info = a.metadata["refined"]
+    assert info["score"] == max(info["refined_scores"].values()) >= max(info["restart_scores"])
+    assert a.metadata["env"]["last_seen_steps"] == 15 and a.states[0] == "prey_far_left"  # the chase's table, its options
+    rows = pd.read_csv(tmp_path / "whole" / "refine.csv")
+    assert (rows.phase == "round").sum() == len(a.states) * len(a.actions)
 
 
 @pytest.mark.parametrize("refine, key", [
