@@ -164,16 +164,14 @@ class PolicyScorer:
 
 
 class ChaseScorer(PolicyScorer):
-    """Scores a predator's deterministic policies in the chase, the prey scripted: an episode
-    measures the steps until every prey is caught (an episode that does not get there counts
-    its whole length, ``steps``)
-    and the crashes (contacts with a wall or an obstacle begun); a policy's score on a map is a
-    random walk's mean time over the starts divided by its own, less ``crash_cost`` times its
-    mean crashes per episode, as :class:`PolicyScorer` scores the time to eat all the food. The
-    environments' one agent is the policy's predator."""
+    """Scores a predator's deterministic policies in the chase, the prey scripted. An episode
+    measures the steps until every prey is caught (one that does not get there counts its
+    whole length, ``steps``) and the crashes (contacts with a wall or an obstacle begun); a
+    policy's score on a map is a random walk's mean time over the starts divided by its own,
+    less ``crash_cost`` times its mean crashes per episode, as :class:`PolicyScorer` scores the
+    time to eat all the food. The environments' one agent is the policy's predator."""
 
-    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, foraging_measure: str = "food_per_step",
-                 epsilon: float = 0.0):  # fmt: skip
+    def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, epsilon: float = 0.0):
         for env in envs:
             if len(env.possible_agents) != 1:
                 raise ValueError(f"a chase is scored with one learning agent, the prey scripted; {env.scenario.name} has "

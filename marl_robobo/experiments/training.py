@@ -194,10 +194,11 @@ def _scorer(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer:
     """The rollouts a :class:`RefineSpec` or its polish scores policies on: ``spec.starts``
     start poses drawn from ``seed``'s ``stream``, on ``spec.scenarios`` or else every stage's."""
     scenarios = list(spec.scenarios) or list(dict.fromkeys(stage.scenario for stage in protocol.stages))
-    scorer = ChaseScorer if protocol.task == "predator_prey" else PolicyScorer
-    return scorer([make_env(protocol, name, spec.steps) for name in scenarios],
-                        [epoch_seed(seed, j, stream) for j in range(spec.starts)], spec.steps, spec.crash_cost, spec.foraging_measure,
-                        spec.epsilon)  # fmt: skip
+    envs = [make_env(protocol, name, spec.steps) for name in scenarios]
+    starts = [epoch_seed(seed, j, stream) for j in range(spec.starts)]
+    if protocol.task == "predator_prey":
+        return ChaseScorer(envs, starts, spec.steps, spec.crash_cost, spec.epsilon)
+    return PolicyScorer(envs, starts, spec.steps, spec.crash_cost, spec.foraging_measure, spec.epsilon)
 
 
 def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
