@@ -55,17 +55,21 @@ from marl_robobo.learning import QTable
 from marl_robobo.learning.qtable import write_json_atomic
 
 
+def _count(default: int):
+    return field(default=default, metadata={"min": 0, "strict": True})
+
+
 @dataclass(frozen=True)
-class PolishSpec:
-    """A last climb of the refined policy (``rounds`` of coordinate ascent, none by default),
-    scored on rollouts of its own: other start poses (and maps), and as many and as long as
-    the evaluation's. The restarts' climbs compare many policies and score them cheaply; this
-    one compares a few dozen, and a longer scoring ranks them closer to how they fare on maps
-    never seen."""
+class RolloutSpec:
+    """What a climb is and what it scores policies on, shared by :class:`RefineSpec` and its
+    :class:`PolishSpec`: ``rounds`` of coordinate ascent, each policy scored over ``starts``
+    episodes of ``steps`` steps on each of ``scenarios`` (none named: every stage's map), less
+    ``crash_cost`` per crash (in units of a random walk's measure), by the foraging measure
+    named, dithering at ``epsilon`` of the steps (see :class:`PolicyScorer`)."""
 
     rounds: int = field(default=0, metadata={"min": 0, "strict": False})
-    starts: int = field(default=16, metadata={"min": 0, "strict": True})
-    steps: int = field(default=1000, metadata={"min": 0, "strict": True})
+    starts: int = _count(4)
+    steps: int = _count(500)
     crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})
     scenarios: tuple[str, ...] = ()
     foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
@@ -73,16 +77,24 @@ class PolishSpec:
 
 
 @dataclass(frozen=True)
-class RefineSpec:
+class PolishSpec(RolloutSpec):
+    """A last climb of the refined policy (``rounds`` of coordinate ascent, none by default),
+    scored on rollouts of its own: other start poses (and maps), and as many and as long as
+    the evaluation's. The restarts' climbs compare many policies and score them cheaply; this
+    one compares a few dozen, and a longer scoring ranks them closer to how they fare on maps
+    never seen."""
+
+    starts: int = _count(16)
+    steps: int = _count(1000)
+
+
+@dataclass(frozen=True)
+class RefineSpec(RolloutSpec):
+    """``restarts`` Q-learning runs, the best one's greedy policy climbed (and the next-best
+    ones' while a climb scores under ``target``), then the ``polish``."""
+
     restarts: int = field(default=1, metadata={"min": 1, "strict": False})
-    rounds: int = field(default=0, metadata={"min": 0, "strict": False})
-    starts: int = field(default=4, metadata={"min": 0, "strict": True})
-    steps: int = field(default=500, metadata={"min": 0, "strict": True})
-    crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})  # in units of a random walk's measure
     target: float = 1.0  # a climb scoring less sends the next-best restart climbing
-    scenarios: tuple[str, ...] = ()  # the maps the rollouts score on (none named: every stage's)
-    foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
-    epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
     polish: PolishSpec = PolishSpec()
 
     @property
