@@ -17,7 +17,7 @@ from typing import Literal
 
 from marl_robobo.envs.options import ENV_CLASSES, check_env_options
 from marl_robobo.experiments.refinement import RefineSpec
-from marl_robobo.experiments.runs import check_plain_name
+from marl_robobo.experiments.runs import SINGLE, check_plain_name
 from marl_robobo.learning.schedules import make_schedule
 from marl_robobo.sim.reality import RealityRanges, builtin_profiles, load_reality
 from marl_robobo.sim.scenario import ScenarioError, builtin_dir, builtin_scenarios, load_scenario, parse_record, read_text_file, read_toml
@@ -210,9 +210,15 @@ def check_protocol(protocol: Protocol) -> None:
                                 f"({err.args[0] if err.args else err})") from None  # fmt: skip
         agents = getattr(env, "possible_agents", None)
         env.close()
-        if protocol.refine.active and agents is not None and agents != ["predator_0"]:
+        if protocol.refine.active and agents is not None and agents != [refined_agent(protocol)]:
             raise ScenarioError(source, "refine", "no [refine] table where more than one robot learns: the chase's refinement is "
                                 f"for one predator against scripted prey, and {scenario} has {', '.join(agents)}")  # fmt: skip
+
+
+def refined_agent(protocol: Protocol) -> str:
+    """The one learning robot a ``[refine]`` table refines: the predator of a chase against
+    scripted prey (:func:`check_protocol` refuses any other chase), else the single robot."""
+    return "predator_0" if protocol.task == "predator_prey" else SINGLE
 
 
 def make_env(protocol: Protocol, scenario: str, max_steps: int, **kwargs):

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
-from marl_robobo.experiments.protocols import Protocol, make_env
+from marl_robobo.experiments.protocols import Protocol, make_env, refined_agent
 from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, RefineSpec, polish, refine
 from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, locked, open_run, table_file
 from marl_robobo.experiments.single_agent import run_epoch
@@ -212,7 +212,7 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
         _restore(run, checkpoint)
         return pd.read_csv(run.metrics)
     spec, plain = protocol.refine, dataclasses.replace(protocol, refine=RefineSpec())
-    agent = "predator_0" if protocol.task == "predator_prey" else SINGLE  # the one learning agent (checked with the protocol)
+    agent = refined_agent(protocol)
     frames, tables = [], []
     for k in range(spec.restarts):
         left = None if stop_after is None else stop_after - k * protocol.total_epochs
