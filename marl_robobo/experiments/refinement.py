@@ -55,7 +55,7 @@ from marl_robobo.learning import QTable
 from marl_robobo.learning.qtable import write_json_atomic
 
 
-def _count(default: int):
+def _positive_count(default: int):
     return field(default=default, metadata={"min": 0, "strict": True})
 
 
@@ -68,8 +68,8 @@ class RolloutSpec:
     named, dithering at ``epsilon`` of the steps (see :class:`PolicyScorer`)."""
 
     rounds: int = field(default=0, metadata={"min": 0, "strict": False})
-    starts: int = _count(4)
-    steps: int = _count(500)
+    starts: int = _positive_count(4)
+    steps: int = _positive_count(500)
     crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})
     scenarios: tuple[str, ...] = ()
     foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
@@ -84,8 +84,8 @@ class PolishSpec(RolloutSpec):
     one compares a few dozen, and a longer scoring ranks them closer to how they fare on maps
     never seen."""
 
-    starts: int = _count(16)
-    steps: int = _count(1000)
+    starts: int = _positive_count(16)
+    steps: int = _positive_count(1000)
 
 
 @dataclass(frozen=True)
