@@ -351,12 +351,16 @@ def crossplay(runs, episodes, steps, seed, workers, out):
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: the protocol's evaluation steps.")
 @click.option("--seed", type=click.IntRange(0), default=1000, show_default=True)
 @click.option("--workers", type=click.IntRange(1), help="Processes to evaluate in. Default: one per core.")
+@click.option("--epsilon", type=click.FloatRange(0, 1),
+              help="A single-robot table takes a uniformly random action at this share of the steps. "
+              "Default: its protocol's evaluation epsilon (0, greedy, unless the table is polished to dither).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("transfer"), show_default=True)
-def transfer(runs, profiles, episodes, steps, seed, workers, out):
+def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     """Score finished runs' tables nominally and under reality profiles.
 
-    Every RUN folder (of `marl-robobo train`) is evaluated greedily on its protocol's
-    evaluation maps, nominally and under each profile, with the same episode seeds. Writes
+    Every RUN folder (of `marl-robobo train`) is evaluated on its protocol's evaluation maps,
+    as its evaluation runs it (greedily, or dithering at its epsilon; see --epsilon),
+    nominally and under each profile, with the same episode seeds. Writes
     OUT/transfer.csv (run, scenario, profile, measure, nominal, perturbed, retained share),
     OUT/transfer_correlation.csv (Spearman's rank correlation of nominal and perturbed
     scores across runs) and OUT/transfer.png.
@@ -365,15 +369,13 @@ def transfer(runs, profiles, episodes, steps, seed, workers, out):
     from marl_robobo.analysis.transfer import plot_transfer
     from marl_robobo.experiments.transfer import rank_correlations, summary
     from marl_robobo.experiments.transfer import transfer as run
-    from marl_robobo.sim.reality import builtin_profiles
 
     profiles = list(profiles) or ["robobo_hardware", "stress"]
     _check_writable(out)
     try:
-        table = run(list(runs), profiles, episodes, steps, seed, workers)
-    except (KeyError, FileNotFoundError, ValueError) as err:
-        message = message_of(err)
-        raise click.UsageError(f"{message} (built-in profiles: {', '.join(builtin_profiles())})") from None
+        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon)
+    except (KeyError, FileNotFoundError, ValueError) as err:  # a bad profile names the built-in ones itself
+        raise click.UsageError(message_of(err)) from None
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "transfer.csv", index=False)
     correlations = rank_correlations(table)

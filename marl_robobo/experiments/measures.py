@@ -1,4 +1,4 @@
-"""Each task's own measures of a greedy evaluation, and the evaluation of a run's tables.
+"""Each task's own measures of an evaluation, and the evaluation of a run's tables.
 
 | task | measure | better | over episodes |
 |---|---|---|---|
@@ -48,13 +48,18 @@ def task_scores(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, s
     return scores
 
 
-def evaluate_tables(task: str, tables: dict, scenarios, episodes: int, steps: int, seed: int, env_options: dict) -> pd.DataFrame:
+def evaluate_tables(task: str, tables: dict, scenarios, episodes: int, steps: int, seed: int, env_options: dict,
+                    epsilon: float = 0.0) -> pd.DataFrame:  # fmt: skip
     """Greedy evaluation of a run's tables (by agent, see :func:`~marl_robobo.experiments.runs.load_tables`)
-    on every scenario, one row per episode (and agent)."""
+    on every scenario, one row per episode (and agent); with ``epsilon``, a single-robot table
+    dithers (a uniformly random action at that share of the steps, see
+    :class:`~marl_robobo.experiments.policies.TablePolicy`)."""
+    if epsilon and task == "predator_prey":
+        raise ValueError(f"predator-prey tables are evaluated greedily: an epsilon ({epsilon:g}) is for a single-robot task")
     frames = []
     for scenario in scenarios:
         if task == "predator_prey":
             frames.append(evaluate_chase(tables, scenario, episodes, steps, seed, env_options))
         else:
-            frames.append(evaluate(TablePolicy(tables[SINGLE]), task, scenario, episodes, steps, seed, env_options))
+            frames.append(evaluate(TablePolicy(tables[SINGLE], epsilon), task, scenario, episodes, steps, seed, env_options))
     return pd.concat(frames, ignore_index=True)

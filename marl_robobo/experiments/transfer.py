@@ -1,8 +1,10 @@
 """Transfer scores: how much of a table's nominal performance survives a reality profile.
 
-Each run's greedy table is evaluated nominally and under each profile, with the same episode
-seeds, on its protocol's evaluation scenarios, and scored on its task's own measures (see
-:mod:`marl_robobo.experiments.measures`).
+Each run's table is evaluated nominally and under each profile, with the same episode seeds,
+on its protocol's evaluation scenarios, and scored on its task's own measures (see
+:mod:`marl_robobo.experiments.measures`). It runs as its protocol's evaluation runs it: greedily,
+or dithering at the evaluation's ``epsilon`` (a table polished to run that way), unless told
+another epsilon.
 
 The retained share is perturbed / nominal for a measure where higher is better and nominal /
 perturbed where lower is better (1 where both are 0). Across runs, the Spearman rank correlation
@@ -23,6 +25,7 @@ import pandas as pd
 from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
 from marl_robobo.experiments.runs import RunDirectory, load_tables
+from marl_robobo.learning import check_epsilon
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
 
@@ -36,8 +39,8 @@ def retained(nominal: float, perturbed: float, better: str) -> float:
 
 
 def run_info(run_dir: str | Path) -> dict:
-    """What transfer needs of a finished run: its task, tables, evaluation settings and the
-    randomization it trained under."""
+    """What transfer needs of a finished run: its task, tables, evaluation settings (its
+    epsilon too) and the randomization it trained under."""
     run = RunDirectory(run_dir)
     if not run.config.is_file():
         raise FileNotFoundError(f"{run.path}: not a run folder of `marl-robobo train` (no config.json)")
@@ -50,49 +53,62 @@ def run_info(run_dir: str | Path) -> dict:
     return {
         "path": str(run.path), "protocol": protocol["name"], "task": protocol["task"], "seed": config["seed"],
         "tables": tables, "env": dict(protocol.get("env", {})), "scenarios": with_held_out(protocol["evaluation"]["scenarios"], protocol["evaluation"].get("held_out_maps", 0)),
-        "steps": int(protocol["evaluation"]["steps"]), "randomization": randomization,
+        "steps": int(protocol["evaluation"]["steps"]), "epsilon": float(protocol["evaluation"].get("epsilon", 0.0)),
+        "randomization": randomization,
     }  # fmt: skip
 
 
-def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int) -> dict[tuple[str, str], float]:
+def run_epsilon(info: dict, epsilon: float | None) -> float:
+    """The epsilon a run's table is scored at: ``epsilon``, or its protocol's evaluation one;
+    a ValueError where it is no probability or the table is a chase's (scored greedily)."""
+    epsilon = info["epsilon"] if epsilon is None else check_epsilon(epsilon)
+    if epsilon and info["task"] == "predator_prey":
+        raise ValueError(f"{info['path']}: predator-prey tables are scored greedily; an epsilon is for a single-robot task")
+    return epsilon
+
+
+def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsilon: float) -> dict[tuple[str, str], float]:
     options = {**info["env"], "reality": profile}
-    evaluation = evaluate_tables(info["task"], info["tables"], info["scenarios"], episodes, steps, seed, options)
+    evaluation = evaluate_tables(info["task"], info["tables"], info["scenarios"], episodes, steps, seed, options, epsilon)
     return task_scores(info["task"], evaluation, steps)
 
 
-def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None = None, seed: int = 1000) -> pd.DataFrame:
-    """The tidy transfer table of one run: one row per scenario, profile and measure."""
+def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None = None, seed: int = 1000,
+                 epsilon: float | None = None) -> pd.DataFrame:  # fmt: skip
+    """The tidy transfer table of one run: one row per scenario, profile and measure, the
+    table run at ``epsilon`` (left out, its protocol's evaluation epsilon: see :func:`run_epsilon`)."""
     info = run_info(run_dir)
     steps = steps or info["steps"]
+    epsilon = run_epsilon(info, epsilon)
     base = load_reality(info["randomization"]["profile"])
     ranges = RealityRanges.parse(info["randomization"]["ranges"], info["path"], "randomization.ranges")
-    nominal = _scores(info, "nominal", episodes, steps, seed)
+    nominal = _scores(info, "nominal", episodes, steps, seed, epsilon)
     rows = []
     for name in profiles:
         profile = load_reality(name)
         position = ranges.position(base, profile)
-        perturbed = _scores(info, name, episodes, steps, seed)
+        perturbed = _scores(info, name, episodes, steps, seed, epsilon)
         for (scenario, measure), value in nominal.items():
             better = MEASURES[info["task"]][measure][0]
             rows.append({
                 "run": info["path"], "protocol": info["protocol"], "task": info["task"], "seed": info["seed"],
                 "scenario": scenario, "profile": profile.name, "position": position, "measure": measure, "better": better,
                 "nominal": value, "perturbed": perturbed[scenario, measure],
-                "retained": retained(value, perturbed[scenario, measure], better), "episodes": episodes,
+                "retained": retained(value, perturbed[scenario, measure], better), "episodes": episodes, "epsilon": epsilon,
             })  # fmt: skip
     return pd.DataFrame(rows)
 
 
 def transfer(
     runs: list[str | Path], profiles: list[str], episodes: int = 20, steps: int | None = None, seed: int = 1000,
-    workers: int | None = None, progress: bool = True,
+    workers: int | None = None, progress: bool = True, epsilon: float | None = None,
 ) -> pd.DataFrame:  # fmt: skip
     """:func:`transfer_run` for every run, in parallel over ``workers`` processes."""
     for name in profiles:
         load_reality(name)  # a bad name fails before any work
     for run in runs:
-        run_info(run)
-    jobs = [(run, profiles, episodes, steps, seed) for run in runs]
+        run_epsilon(run_info(run), epsilon)  # as does a folder that is no run, or a chase given an epsilon
+    jobs = [(run, profiles, episodes, steps, seed, epsilon) for run in runs]
     return pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"), ignore_index=True)
 
 

@@ -3,12 +3,14 @@ rank correlations, the figure, and where each profile lies against the training 
 
 import math
 
+import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
-from marl_robobo.experiments.transfer import retained
+from marl_robobo.experiments.transfer import retained, transfer_run
+from marl_robobo.sim.scenario import builtin_dir
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +49,35 @@ def test_transfer_names_a_bad_profile_and_a_folder_that_is_no_run(tiny_runs, tmp
     assert result.exit_code == 2 and "no built-in reality profile named 'moon'" in result.output
     result = CliRunner().invoke(main, ["transfer", str(tmp_path), "--out", str(tmp_path / "t")])
     assert result.exit_code == 2 and "not a run folder" in result.output
+
+
+def test_a_table_is_scored_as_its_protocol_evaluates_it_or_at_the_epsilon_given(tiny_runs, tmp_path):
+    # A protocol whose evaluation dithers (as foraging_general's does) is scored dithering.
+    protocol = tmp_path / "dithering.toml"
+    text = (builtin_dir() / "protocols" / "obstacle_avoidance.toml").read_text()
+    protocol.write_text(text.replace('name = "obstacle_avoidance"', 'name = "dithering"').replace("[evaluation]", "[evaluation]\nepsilon = 0.25"))
+    runner = CliRunner()
+    result = runner.invoke(main, ["train", str(protocol), "--epochs", "1", "--steps", "30", "--out", str(tmp_path), "--no-evaluate"])
+    assert result.exit_code == 0, result.output
+    dithering = transfer_run(tmp_path / "dithering__seed0", ["robobo_hardware"], 2, 60)
+    assert set(dithering.epsilon) == {0.25}
+    greedy = transfer_run(tmp_path / "dithering__seed0", ["robobo_hardware"], 2, 60, epsilon=0.0)
+    assert set(greedy.epsilon) == {0.0}
+    assert not np.allclose(greedy.nominal, dithering.nominal)  # random actions at a quarter of the steps go elsewhere
+    # The same run from the command line, told another epsilon.
+    out = tmp_path / "transfer"
+    result = runner.invoke(main, ["transfer", str(tmp_path / "dithering__seed0"), "--profile", "robobo_hardware", "--episodes", "2",
+                                  "--steps", "60", "--epsilon", "0", "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    pd.testing.assert_frame_equal(pd.read_csv(out / "transfer.csv"), greedy.assign(run=greedy.run.astype(str)), check_dtype=False)
+
+
+def test_transfer_refuses_an_epsilon_for_a_chase(tmp_path):
+    runner = CliRunner()
+    result = runner.invoke(main, ["train", "predator_prey", "--epochs", "1", "--steps", "20", "--out", str(tmp_path), "--no-evaluate"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(main, ["transfer", str(tmp_path / "predator_prey__seed0"), "--epsilon", "0.1", "--out", str(tmp_path / "t")])
+    assert result.exit_code == 2 and "predator-prey tables are scored greedily" in result.output
 
 
 @pytest.mark.parametrize(
