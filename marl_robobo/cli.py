@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -431,8 +432,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--speed", type=click.FloatRange(0, min_open=True), default=1.0, show_default=True,
               help="With sim:SCENARIO, the fake robot's simulated seconds per wall second.")  # fmt: skip
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
-@click.option("--epsilon", type=click.FloatRange(0, 1), default=0.0, show_default=True,
-              help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one.")  # fmt: skip
+@click.option("--epsilon", type=click.FloatRange(0, 1),
+              help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one. "
+              "Default: 0 (greedy).")  # fmt: skip
 def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
     """Run a saved table's greedy policy on a Robobo, with a live display and a log.
 
@@ -457,6 +459,10 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
         table = QTable.load(path)
     except (FileNotFoundError, QTableMismatch) as err:
         raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
+    if epsilon is None:
+        epsilon, polished = 0.0, _evaluation_epsilon(table_or_run)
+        if polished:
+            click.echo(f"note: this run's protocol evaluates its table dithering (--epsilon {polished:g}); running it greedily")
     with tqdm(total=steps, desc="deploy", unit="step") as bar:
 
         def display(deployment, row):
@@ -597,6 +603,14 @@ def _driven_by(policy: str, tables: list) -> str:
         return f"{policy} policy"
     meta = tables[0].metadata
     return f"{meta.get('protocol', 'a table')}, seed {meta.get('seed', '?')}"
+
+
+def _evaluation_epsilon(table_or_run: Path) -> float:
+    """The evaluation epsilon of a run folder's protocol (0 for a table file, or none given)."""
+    config = table_or_run / "config.json"
+    if not config.is_file():
+        return 0.0
+    return float(json.loads(config.read_text())["protocol"].get("evaluation", {}).get("epsilon", 0.0))
 
 
 def _driver(task: str, policy: str, table_path: Path | None, env_options, base: dict | None = None, epsilon: float = 0.0) -> tuple:

@@ -239,3 +239,19 @@ def test_fake_robobo_names_a_port_in_use(fake_factory):
     fake = fake_factory()
     result = CliRunner().invoke(main, ["fake-robobo", "--robot-id", str(fake.robot_id)])
     assert result.exit_code == 1 and f"cannot serve on 127.0.0.1:{fake.port}" in result.output
+
+
+def test_deploying_a_run_polished_to_dither_says_that_it_runs_greedily(tmp_path):
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    turn_away_table(tmp_path)
+    (tmp_path / "config.json").write_text('{"protocol": {"evaluation": {"epsilon": 0.1}}}')
+    command = ["deploy", str(tmp_path), "--robot", "sim:oa_walls", "--steps", "3", "--speed", "5"]
+    result = CliRunner().invoke(main, command)
+    assert result.exit_code == 0, result.output
+    assert "evaluates its table dithering (--epsilon 0.1); running it greedily" in result.output
+    result = CliRunner().invoke(main, [*command, "--epsilon", "0.1"])
+    assert result.exit_code == 0, result.output
+    assert "dithering" not in result.output and "finished 3 steps" in result.output
