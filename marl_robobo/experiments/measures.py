@@ -17,6 +17,7 @@ import pandas as pd
 from marl_robobo.experiments.evaluation import evaluate, evaluate_chase
 from marl_robobo.experiments.policies import TablePolicy
 from marl_robobo.experiments.runs import SINGLE
+from marl_robobo.learning import check_epsilon
 
 #: Per task, measure -> (which way is better, how episodes are summarised).
 MEASURES: dict[str, dict[str, tuple[str, str]]] = {
@@ -48,14 +49,21 @@ def task_scores(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, s
     return scores
 
 
+def check_table_epsilon(task: str, epsilon: float) -> float:
+    """``epsilon``, or a ValueError where it is no probability or the task is the chase, whose
+    tables are evaluated greedily."""
+    if check_epsilon(epsilon) and task == "predator_prey":
+        raise ValueError(f"predator-prey tables are evaluated greedily: an epsilon ({epsilon:g}) is for a single-robot task")
+    return epsilon
+
+
 def evaluate_tables(task: str, tables: dict, scenarios, episodes: int, steps: int, seed: int, env_options: dict,
                     epsilon: float = 0.0) -> pd.DataFrame:  # fmt: skip
     """Greedy evaluation of a run's tables (by agent, see :func:`~marl_robobo.experiments.runs.load_tables`)
     on every scenario, one row per episode (and agent); with ``epsilon``, a single-robot table
     dithers (a uniformly random action at that share of the steps, see
     :class:`~marl_robobo.experiments.policies.TablePolicy`)."""
-    if epsilon and task == "predator_prey":
-        raise ValueError(f"predator-prey tables are evaluated greedily: an epsilon ({epsilon:g}) is for a single-robot task")
+    check_table_epsilon(task, epsilon)
     frames = []
     for scenario in scenarios:
         if task == "predator_prey":

@@ -23,9 +23,8 @@ import numpy as np
 import pandas as pd
 
 from marl_robobo.experiments.engine import run_jobs
-from marl_robobo.experiments.measures import MEASURES, evaluate_tables, task_scores
+from marl_robobo.experiments.measures import MEASURES, check_table_epsilon, evaluate_tables, task_scores
 from marl_robobo.experiments.runs import RunDirectory, load_tables
-from marl_robobo.learning import check_epsilon
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
 
@@ -59,12 +58,12 @@ def run_info(run_dir: str | Path) -> dict:
 
 
 def run_epsilon(info: dict, epsilon: float | None) -> float:
-    """The epsilon a run's table is scored at: ``epsilon``, or its protocol's evaluation one;
-    a ValueError where it is no probability or the table is a chase's (scored greedily)."""
-    epsilon = info["epsilon"] if epsilon is None else check_epsilon(epsilon)
-    if epsilon and info["task"] == "predator_prey":
-        raise ValueError(f"{info['path']}: predator-prey tables are scored greedily; an epsilon is for a single-robot task")
-    return epsilon
+    """The epsilon a run's table is scored at: ``epsilon``, or its protocol's evaluation one
+    (see :func:`~marl_robobo.experiments.measures.check_table_epsilon`)."""
+    try:
+        return check_table_epsilon(info["task"], info["epsilon"] if epsilon is None else epsilon)
+    except ValueError as err:
+        raise ValueError(f"{info['path']}: {err}") from None
 
 
 def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsilon: float) -> dict[tuple[str, str], float]:

@@ -77,7 +77,7 @@ def test_transfer_refuses_an_epsilon_for_a_chase(tmp_path):
     result = runner.invoke(main, ["train", "predator_prey", "--epochs", "1", "--steps", "20", "--out", str(tmp_path), "--no-evaluate"])
     assert result.exit_code == 0, result.output
     result = runner.invoke(main, ["transfer", str(tmp_path / "predator_prey__seed0"), "--epsilon", "0.1", "--out", str(tmp_path / "t")])
-    assert result.exit_code == 2 and "predator-prey tables are scored greedily" in result.output
+    assert result.exit_code == 2 and "predator-prey tables are evaluated greedily" in result.output
 
 
 @pytest.mark.parametrize(
