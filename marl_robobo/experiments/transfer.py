@@ -23,7 +23,12 @@ import numpy as np
 import pandas as pd
 
 from marl_robobo.experiments.engine import run_jobs
-from marl_robobo.experiments.measures import MEASURES, check_table_epsilon, evaluate_tables, task_scores
+from marl_robobo.experiments.measures import (
+    MEASURES,
+    check_table_epsilon,
+    evaluate_tables,
+    task_scores,
+)
 from marl_robobo.experiments.runs import RunDirectory, load_tables
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
