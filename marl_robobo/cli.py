@@ -607,7 +607,9 @@ def _driven_by(policy: str, tables: list) -> str:
 
 def _evaluation_epsilon(table_or_run: Path) -> float:
     """The evaluation epsilon of a run folder's protocol (0 for a table file, or none given)."""
-    config = table_or_run / "config.json"
+    from marl_robobo.experiments.runs import RunDirectory
+
+    config = RunDirectory(table_or_run).config
     if not config.is_file():
         return 0.0
     return float(json.loads(config.read_text())["protocol"].get("evaluation", {}).get("epsilon", 0.0))
