@@ -95,6 +95,8 @@ class RoboboTaskEnv(gym.Env):
                 "blob_area": blob.area_fraction if blob else 0.0}  # fmt: skip
         info.update({f"reward_{name}": float(value) for name, value in terms.items()})
         info.update(events)
+        if self.task.action_mask is not None:
+            info["action_mask"] = self.task.action_mask[state].astype(np.int8)
         self._terms, self._blob = terms, blob
         return info
 
@@ -254,7 +256,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     step: ``crash`` (a contact with a wall or obstacle began), ``contact``, ``ir_near_max`` (a
     reading near the maximum: the paper's crash), ``bad_decision`` (turning towards the side of
     an obstacle), ``new_cells`` (free 10 cm cells visited for the first time this episode),
-    ``food_eaten`` and ``food_left``. The readable extras (the state's name, the blob, the
+    ``food_eaten`` and ``food_left``; with ``mask_reverse_behind``, ``action_mask`` too (1 for
+    each action the state allows, 0 for a masked one). The readable extras (the state's name, the blob, the
     reward terms by name, the randomization's draws) are in ``describe()``.
 
     ## Time limit
@@ -268,7 +271,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
     ``reverse_speed`` (the wheel command of ``backwards``, 60), ``side_memory`` (steps an
     obstacle that left the side sensors is remembered, adding two states; 0, the paper's 7
-    states), ``render_mode`` (``"rgb_array"``),
+    states), ``mask_reverse_behind`` (no reversing action in the states with an obstacle behind,
+    for the policies read from a table and the refinement's climbs: see
+    :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off), ``render_mode`` (``"rgb_array"``),
     ``reality`` (a reality profile: a name in ``scenarios/reality/``, a path or a
     :class:`~marl_robobo.sim.reality.RealityProfile`; nominal by default) and ``reality_ranges``
     (domain randomization, ``{section: {field: [low, high]}}``: one draw per episode from the
@@ -292,11 +297,14 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         coverage_reward: float = 0.0,
         reverse_speed: int = 60,
         side_memory: int = 0,
+        mask_reverse_behind: bool = False,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        if not isinstance(mask_reverse_behind, (bool, np.bool_)):
+            raise ValueError(f"mask_reverse_behind must be true or false, got {mask_reverse_behind!r}")
         if isinstance(side_memory, bool) or not isinstance(side_memory, int) or not 0 <= side_memory <= 50:
             raise ValueError(f"side_memory must be a whole number of steps, 0 (the paper's 7 states) to 50, got {side_memory!r}")
         reality = load_reality(reality)
@@ -307,6 +315,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,
             side_memory=side_memory,
+            mask_reverse_behind=bool(mask_reverse_behind),
             states=states,
             state_rewards=rewards,
             actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),

@@ -12,23 +12,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from marl_robobo.envs.single_agent import RoboboTaskEnv
-from marl_robobo.learning import QTable, check_epsilon, epsilon_greedy_action
+from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
 
 
 class TablePolicy:
     """The greedy policy of a Q-table (random among tied values); with ``epsilon``, a uniformly
     random action instead at that share of the steps (a controller that dithers out of the
-    loops a deterministic one can be caught in), named ``learned_eps<epsilon>``."""
+    loops a deterministic one can be caught in), named ``learned_eps<epsilon>``, one allowed by
+    the task's action mask where it has one."""
 
     def __init__(self, table: QTable, epsilon: float = 0.0):
         self.table, self.epsilon = table, check_epsilon(epsilon)
         self.name = f"learned_eps{epsilon:g}" if epsilon else "learned"
+        self.allowed = None
 
     def check(self, env: RoboboTaskEnv) -> None:
         self.table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
+        self.allowed = allowed_actions(env.task.action_mask)
 
     def act(self, state: int, info: dict, rng: np.random.Generator) -> int:
-        return epsilon_greedy_action(self.table.values[state], self.epsilon, rng)
+        allowed = self.allowed[state] if self.allowed is not None else None
+        return epsilon_greedy_action(self.table.values[state], self.epsilon, rng, allowed)
 
 
 class RandomPolicy:

@@ -39,6 +39,9 @@ as ``evaluate --epsilon`` and ``deploy --epsilon`` run it. The refined table's r
 state holds the six scores of the last time that state was compared, so its greedy policy is
 the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
 reach scores the same for all six; it keeps its action, a float step above the others.)
+Under a task's action mask (obstacle avoidance's ``mask_reverse_behind``), each restart's
+greedy policy is read among the allowed actions, the climbs compare only those, and the
+masked actions' values lie below the allowed ones in the refined table.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from marl_robobo.learning import QTable
+from marl_robobo.learning import QTable, allowed_actions, hold_masked_below
 from marl_robobo.learning.qtable import write_json_atomic
 
 
@@ -123,6 +126,9 @@ class PolicyScorer:
                  epsilon: float = 0.0):  # fmt: skip
         self.envs, self.start_seeds, self.steps, self.crash_cost, self.epsilon = envs, start_seeds, steps, crash_cost, epsilon
         self.by_time = foraging_measure == "steps_to_all_food"
+        # a task's action mask: the climbs compare only allowed actions, and a dithering policy draws among them
+        self.mask = getattr(getattr(envs[0], "task", None), "action_mask", None)
+        self._allowed = allowed_actions(self.mask)
         self.scores: dict[tuple[int, ...], float] = {}
         # what a random walk reaches on each map from the same starts (at least one cell, or one
         # item in the whole episode): the unit of the measure
@@ -168,11 +174,14 @@ class PolicyScorer:
         return (eaten / steps if env.scenario.food.count else env.coverage.share), crashes
 
     def _action(self, policy: tuple[int, ...] | None, state: int, rng: np.random.Generator, n_actions: int) -> int:
-        """The policy's action in ``state``, or a uniformly random one: always without a policy,
-        at ``epsilon`` of the steps with one."""
-        if policy is not None and not (self.epsilon and rng.random() < self.epsilon):
+        """The policy's action in ``state``, or a uniformly random one: always without a policy
+        (a random walk, the unit), at ``epsilon`` of the steps with one (an allowed one)."""
+        if policy is None:
+            return int(rng.integers(n_actions))
+        if not (self.epsilon and rng.random() < self.epsilon):
             return policy[state]
-        return int(rng.integers(n_actions))
+        allowed = self._allowed[state] if self._allowed is not None else None
+        return int(rng.integers(n_actions)) if allowed is None else int(allowed[rng.integers(len(allowed))])
 
 
 class ChaseScorer(PolicyScorer):
@@ -217,7 +226,7 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
     are deterministic, so a resumed refinement ends where an uninterrupted one does)."""
     rows, restart_scores = [], []
     for k, table in enumerate(tables):
-        restart_scores.append(scorer(table.values.argmax(axis=1)))
+        restart_scores.append(scorer(_held(table.values, scorer.mask).argmax(axis=1)))
         rows.append({"phase": "restart", "restart": k, "round": -1, "state": "", "action": "", "score": restart_scores[-1]})
     climbs: dict[int, tuple[float, QTable]] = {}
     saved = json.loads(state_file.read_text()) if state_file is not None and state_file.exists() else {"climbs": []}
@@ -257,24 +266,35 @@ def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None) -> tuple[
     return polished, pd.DataFrame(rows)
 
 
+def _held(values: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """A copy of a table's values whose greedy policy keeps to ``mask`` (no mask: as they are)."""
+    values = values.copy()
+    hold_masked_below(values, mask)
+    return values
+
+
 def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None) -> QTable:
     """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores
-    (``bar``, if given, moves on at every state)."""
-    policy = base.values.argmax(axis=1)
-    values = base.values.copy()
+    (those of its allowed actions under the scorer's action mask, the masked ones held below
+    them; ``bar``, if given, moves on at every state)."""
+    values = _held(base.values, scorer.mask)  # the climb starts from the greedy policy among the allowed actions
+    policy = values.argmax(axis=1)
     n_states, n_actions = values.shape
+    allowed = scorer._allowed or [np.arange(n_actions)] * n_states
     for round_ in range(rounds):
         changed = False
         for s in range(n_states):
-            scores = np.array([scorer(np.where(np.arange(n_states) == s, a, policy)) for a in range(n_actions)])
+            scores = np.full(n_actions, -np.inf)
+            scores[allowed[s]] = [scorer(np.where(np.arange(n_states) == s, a, policy)) for a in allowed[s]]
             keep = int(policy[s])
             if scores.max() > scores[keep]:
                 policy[s], changed = int(scores.argmax()), True
             values[s] = scores
+            hold_masked_below(values, scorer.mask, s)
             if np.count_nonzero(scores == scores[policy[s]]) > 1:  # a tie keeps its action
                 values[s, policy[s]] = np.nextafter(scores[policy[s]], np.inf)
             rows += [{"phase": phase, "restart": restart, "round": round_, "state": base.states[s], "action": base.actions[a],
-                      "score": float(scores[a])} for a in range(n_actions)]  # fmt: skip
+                      "score": float(scores[a])} for a in allowed[s]]  # fmt: skip
             if bar is not None:
                 bar.update()
         if not changed:

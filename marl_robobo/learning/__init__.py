@@ -1,10 +1,12 @@
 """Tabular learning: Q-tables with labelled axes, Q-learning and SARSA, exploration schedules."""
 
-from marl_robobo.learning.agents import QLearningAgent, SarsaAgent, check_epsilon, epsilon_greedy_action, greedy_action
+from marl_robobo.learning.agents import (
+    QLearningAgent, SarsaAgent, allowed_actions, check_epsilon, epsilon_greedy_action, greedy_action, hold_masked_below,
+)  # fmt: skip
 from marl_robobo.learning.qtable import QTable, QTableMismatch
 from marl_robobo.learning.schedules import ConstantEpsilon, ExponentialEpsilon, LinearEpsilon
 
 __all__ = [
     "ConstantEpsilon", "ExponentialEpsilon", "LinearEpsilon", "QLearningAgent", "QTable", "QTableMismatch",
-    "SarsaAgent", "check_epsilon", "epsilon_greedy_action", "greedy_action",
+    "SarsaAgent", "allowed_actions", "check_epsilon", "epsilon_greedy_action", "greedy_action", "hold_masked_below",
 ]  # fmt: skip

@@ -36,12 +36,38 @@ def check_epsilon(epsilon: float) -> float:
     return epsilon
 
 
-def epsilon_greedy_action(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> int:
+def epsilon_greedy_action(values: np.ndarray, epsilon: float, rng: np.random.Generator, allowed: np.ndarray | None = None) -> int:
     """A uniformly random action with probability ``epsilon``, else :func:`greedy_action`
-    (with ``epsilon`` 0 no draw is made for it: the greedy policy's draws stay as they are)."""
+    (with ``epsilon`` 0 no draw is made for it: the greedy policy's draws stay as they are);
+    with ``allowed`` (the state's actions an action mask allows), both among those only."""
+    if allowed is None:
+        if epsilon > 0.0 and rng.random() < epsilon:
+            return int(rng.integers(len(values)))
+        return greedy_action(values, rng)
     if epsilon > 0.0 and rng.random() < epsilon:
-        return int(rng.integers(len(values)))
-    return greedy_action(values, rng)
+        return int(allowed[rng.integers(len(allowed))])
+    return int(allowed[greedy_action(values[allowed], rng)])
+
+
+def allowed_actions(mask: np.ndarray | None) -> list[np.ndarray] | None:
+    """Each state's allowed action indices under an action mask (states x actions, True where
+    allowed), or None without one; a ValueError when a state allows none."""
+    if mask is None:
+        return None
+    empty = np.flatnonzero(~mask.any(axis=1))
+    if len(empty):
+        raise ValueError(f"an action mask must allow an action in every state; states {empty.tolist()} allow none")
+    return [np.flatnonzero(row) for row in mask]
+
+
+def hold_masked_below(values: np.ndarray, mask: np.ndarray | None, state: int | None = None) -> None:
+    """Set each masked action's value 1 below the lowest allowed one of its state (of
+    ``state``, or of every state), so that a greedy choice anywhere never takes it."""
+    if mask is None:
+        return
+    for s in range(len(values)) if state is None else (state,):
+        if not mask[s].all():
+            values[s, ~mask[s]] = values[s, mask[s]].min() - 1.0
 
 
 class QLearningAgent:

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
-from marl_robobo.learning import QTable, check_epsilon, epsilon_greedy_action
+from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
 from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 
@@ -35,7 +35,8 @@ class TableController:
 
     ``response`` is the IR curve the readings come from (``"hardware"`` for a real Robobo, or
     a profile's): thresholds keep their trained distances on it. With ``epsilon``, a uniformly
-    random action instead at that share of the steps (drawn from ``seed``'s generator).
+    random action instead at that share of the steps (drawn from ``seed``'s generator; one the
+    task's action mask allows, where the table was trained with one).
     """
 
     def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0):
@@ -46,6 +47,7 @@ class TableController:
         table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
         self.table, self.task, self.detector = table, env.task, env.detector
         self.rng, self.epsilon = np.random.default_rng(seed), check_epsilon(epsilon)
+        self.allowed = allowed_actions(env.task.action_mask)
         self.memory: dict = {}
 
     @property
@@ -58,6 +60,7 @@ class TableController:
         if self.detector is not None and frame is not None:
             blob = self.detector.detect(frame)[self.task.colour]
         state = self.task.state(np.asarray(readings, dtype=float), blob, self.memory)
-        action = self.task.actions[epsilon_greedy_action(self.table.values[state], self.epsilon, self.rng)]
+        allowed = self.allowed[state] if self.allowed is not None else None
+        action = self.task.actions[epsilon_greedy_action(self.table.values[state], self.epsilon, self.rng, allowed)]
         left, right = wheel_commands(action, self.rng)
         return Decision(state, self.task.states[state], action.name, int(left), int(right))

@@ -7,6 +7,7 @@ Each task is its state table, its reward table and its metrics; the Gymnasium en
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -83,6 +84,14 @@ class ObstacleAvoidance:
     ``nothing_object_was_left`` (``_right``), reward +1 as ``nothing``. An obstacle turned away
     from then sits beside the robot, where no sensor looks, and the paper's table cannot tell
     that from open floor (see :func:`oa_task_states`).
+
+    ``mask_reverse_behind`` (off by default) masks every reversing action (both wheels
+    backwards or still) in the states that name an obstacle behind (:attr:`action_mask`): with
+    the ``"stronger"`` IR priority such a state means the obstacle behind is the nearest thing
+    sensed, and reversing drives into it. A policy read from a table keeps to the mask (the
+    evaluation's and the robot controller's, greedy or dithering), and the refinement's climbs
+    compare only the allowed actions and save a table whose masked values lie below the
+    allowed ones. Q-learning itself still tries and values every action.
     """
 
     ir: IRStates = IRStates()
@@ -90,6 +99,7 @@ class ObstacleAvoidance:
     collision_reward: float = 0.0
     coverage_reward: float = 0.0
     side_memory: int = 0
+    mask_reverse_behind: bool = False
     name: str = "obstacle_avoidance"
     states: tuple[str, ...] = OA_STATES
     actions: tuple[Action, ...] = MOVE_ACTIONS
@@ -110,6 +120,15 @@ class ObstacleAvoidance:
         else:
             memory["side"] = None  # something else is sensed: the side is no longer the news
         return _OA_STATE_OF[obstacle]
+
+    @cached_property
+    def action_mask(self) -> np.ndarray | None:
+        """States x actions, True where an action may be taken; None when nothing is masked."""
+        if not self.mask_reverse_behind:
+            return None
+        behind = np.array([s.startswith("object_back") for s in self.states])
+        reversing = np.array([a.left <= 0 and a.right <= 0 and (a.left < 0 or a.right < 0) for a in self.actions])
+        return ~(behind[:, None] & reversing[None, :])
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}
@@ -155,6 +174,7 @@ class Foraging:
     actions: tuple[Action, ...] = MOVE_ACTIONS
     state_rewards: tuple[float, ...] = FORAGING_REWARDS
     needs_camera: bool = True
+    action_mask = None  # every action may be taken in every state
 
     def __post_init__(self):
         if self.search_steps is not None and self.states == FORAGING_STATES:

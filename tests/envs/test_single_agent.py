@@ -151,3 +151,39 @@ def test_ir_priority_reaches_the_state_mapping():
     assert ObstacleAvoidanceEnv().task.ir.priority == "front"
     with pytest.raises(ValueError, match="priority"):
         ObstacleAvoidanceEnv(ir_priority="nearest")
+
+
+def test_mask_reverse_behind_masks_reversing_where_an_obstacle_is_behind():
+    check_env(ObstacleAvoidanceEnv(mask_reverse_behind=True, ir_priority="stronger"), skip_render_check=True)
+    env = ObstacleAvoidanceEnv("oa_walls", mask_reverse_behind=True, ir_priority="stronger")
+    _, info = env.reset(seed=0)
+    assert info["action_mask"].tolist() == [1] * 6  # nothing sensed: every action
+    backwards = [a.name for a in env.task.actions].index("backwards")
+    for _ in range(200):  # reverse until a wall is behind
+        _, _, _, _, info = env.step(backwards)
+        if env.task.states[info["state"]].startswith("object_back"):
+            break
+    assert env.task.states[info["state"]].startswith("object_back")
+    assert info["action_mask"].tolist() == [1, 1, 1, 0, 0, 0]  # forwards and the forward arcs only
+    assert "action_mask" not in ObstacleAvoidanceEnv().reset(seed=0)[1] and ObstacleAvoidanceEnv().task.action_mask is None
+    with pytest.raises(ValueError, match="mask_reverse_behind must be true or false"):
+        ObstacleAvoidanceEnv(mask_reverse_behind="yes")
+
+
+def test_a_tables_policy_keeps_to_the_mask_greedy_and_dithering():
+    from marl_robobo.experiments.policies import TablePolicy
+    from marl_robobo.learning import QTable
+
+    env = ObstacleAvoidanceEnv(mask_reverse_behind=True)
+    actions = [a.name for a in env.task.actions]
+    values = np.zeros((len(env.task.states), len(actions)))
+    values[:, actions.index("backwards")] = 1.0  # reversing is every state's best
+    values[:, actions.index("up_left")] = 0.5
+    table = QTable(env.task.name, env.task.states, actions, values)
+    behind, nothing = env.task.states.index("object_back_left"), env.task.states.index("nothing")
+    rng = np.random.default_rng(0)
+    greedy, dithering = TablePolicy(table), TablePolicy(table, epsilon=1.0)
+    greedy.check(env)
+    dithering.check(env)
+    assert actions[greedy.act(behind, {}, rng)] == "up_left" and actions[greedy.act(nothing, {}, rng)] == "backwards"
+    assert {actions[dithering.act(behind, {}, rng)] for _ in range(200)} == {"forwards", "up_left", "up_right"}

@@ -14,6 +14,9 @@ from marl_robobo.learning import (
     QTable,
     QTableMismatch,
     SarsaAgent,
+    allowed_actions,
+    epsilon_greedy_action,
+    hold_masked_below,
 )  # fmt: skip
 
 
@@ -132,3 +135,18 @@ def test_epsilon_greedy_acts_at_random_at_its_share_of_the_steps():
     assert set(actions) == set(range(6))
     tied = np.array([1.0, 1.0, 0.0])
     assert {greedy_action(tied, rng) for _ in range(50)} == {0, 1}
+
+
+def test_an_action_mask_keeps_greedy_and_random_choices_to_the_allowed_actions():
+    values = np.array([[0.0, 3.0, 1.0], [2.0, 0.0, 5.0]])
+    mask = np.array([[True, False, True], [True, True, False]])
+    allowed = allowed_actions(mask)
+    rng = np.random.default_rng(0)
+    assert epsilon_greedy_action(values[0], 0.0, rng, allowed[0]) == 2 and epsilon_greedy_action(values[1], 0.0, rng, allowed[1]) == 0
+    assert {epsilon_greedy_action(values[0], 1.0, rng, allowed[0]) for _ in range(300)} == {0, 2}
+    held = values.copy()
+    hold_masked_below(held, mask)
+    assert held.tolist() == [[0.0, -1.0, 1.0], [2.0, 0.0, -1.0]]  # 1 below the state's lowest allowed value
+    assert QTable("toy", ["s0", "s1"], ["a0", "a1", "a2"], held).greedy_policy() == {"s0": "a2", "s1": "a0"}
+    with pytest.raises(ValueError, match="every state; states \\[1\\] allow none"):
+        allowed_actions(np.array([[True, False, True], [False, False, False]]))

@@ -55,6 +55,20 @@ def test_refinement_drives_forwards_through_free_space():
         assert np.count_nonzero(row == row.max()) == 1
 
 
+def test_a_climb_under_an_action_mask_compares_and_keeps_only_allowed_actions():
+    envs = [ObstacleAvoidanceEnv("oa_walls", max_steps=150, mask_reverse_behind=True, **EXPLORE_ENV)]
+    masked = PolicyScorer(envs, [0, 1], 150, crash_cost=0.5)
+    mask = envs[0].task.action_mask
+    into_behind = REVERSING[:3] + ["backwards", "back_right", "back_left"] + REVERSING[-1:]  # reverses into what is behind
+    refined, rows = refine([table_of(into_behind)], masked, rounds=1)
+    behind = [s for s in OA_STATES if s.startswith("object_back")]
+    assert all(refined.greedy_policy()[s] in ("forwards", "up_left", "up_right") for s in behind)
+    assert set(rows[rows.state.isin(behind) & (rows.phase == "round")].action) == {"forwards", "up_left", "up_right"}
+    assert len(rows[rows.phase == "round"]) == mask.sum()
+    for row, allowed in zip(refined.values, mask):  # a masked action's value lies below every allowed one
+        assert (row[~allowed] < row[allowed].min()).all()
+
+
 def test_the_best_restart_goes_on_unchanged_without_rounds():
     refined, rows = refine([table_of(REVERSING), table_of(AVOIDING)], scorer(), rounds=0)
     assert refined.metadata["refined"]["from_restart"] == 1
@@ -281,3 +295,19 @@ def test_a_protocols_evaluation_runs_its_tables_dithering_too(tmp_path):
                     "[evaluation]\nepsilon = 0.1\n")  # fmt: skip
     with pytest.raises(ScenarioError, match="evaluation.epsilon"):
         load_protocol(path)
+
+
+def test_the_mask_shapes_the_refined_table_and_leaves_q_learning_as_it_is(tmp_path):
+    protocol = load_protocol("obstacle_avoidance_dr").scaled(epochs=1, steps=30)
+    assert protocol.env["mask_reverse_behind"]
+    protocol = dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, restarts=2, rounds=1, starts=1))
+    unmasked = dataclasses.replace(protocol, env={k: v for k, v in protocol.env.items() if k != "mask_reverse_behind"})
+    train(protocol, seed=3, out_dir=tmp_path / "masked", progress=False)
+    train(unmasked, seed=3, out_dir=tmp_path / "plain", progress=False)
+    for k in (0, 1):  # the Q-learning restarts learn every action's value, as without the mask
+        a, b = (QTable.load(tmp_path / run / f"restart{k}" / "q_table.json") for run in ("masked", "plain"))
+        assert np.array_equal(a.values, b.values)
+    mask = ObstacleAvoidanceEnv(**protocol.env).task.action_mask
+    refined = QTable.load(tmp_path / "masked" / "q_table.json")
+    assert all((row[~allowed] < row[allowed].min()).all() for row, allowed in zip(refined.values, mask))
+    assert refined.metadata["env"]["mask_reverse_behind"]

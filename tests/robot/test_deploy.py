@@ -71,6 +71,19 @@ def test_a_dithering_controller_leaves_its_greedy_action_at_its_share_of_the_ste
         TableController(turn_away_table(tmp_path), epsilon=1.5)
 
 
+def test_a_controller_keeps_to_the_tables_action_mask(tmp_path):
+    table = turn_away_table(tmp_path)
+    table.values[OA_STATES.index("object_back_left")] = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]  # reverse into what is behind
+    readings = np.zeros(8)
+    readings[0] = 1000.0  # BackL, close: "object_back_left"
+    assert TableController(table).decide(readings).action == "backwards"
+    table.metadata["env"]["mask_reverse_behind"] = True
+    assert TableController(table).decide(readings).state_name == "object_back_left"
+    assert TableController(table).decide(readings).action in ("forwards", "up_left", "up_right")  # allowed, tied
+    dithering = TableController(table, seed=1, epsilon=1.0)
+    assert {dithering.decide(readings).action for _ in range(300)} == {"forwards", "up_left", "up_right"}
+
+
 def test_a_searching_foraging_table_drives_on_when_nothing_has_been_seen_for_long(tmp_path):
     """A table trained with ``search_steps`` keeps its 13th state on the robot: the controller
     counts the steps without food in view as the environment does."""
