@@ -9,7 +9,8 @@ run is seeded by its own seed alone, so the table is the same on any backend and
 
 The result is ``OUT/sweep.csv``, one row per run: the settings as columns, the seed, the
 task's evaluation measures (see :mod:`~marl_robobo.experiments.measures`) on each evaluation
-map and their mean over maps, and ``status`` and ``error`` for a run that failed.
+map and their mean over maps, and ``status`` and ``error`` for a run that failed. A table is
+scored as its protocol's evaluation runs it: greedily, or dithering at ``evaluation.epsilon``.
 """
 
 from __future__ import annotations
@@ -131,7 +132,8 @@ def setting_slug(setting: dict) -> str:
 
 
 def _job(protocol: Protocol, setting: dict, seed: int, out: str, epochs, steps, scenarios, episodes) -> dict:
-    """Train one (setting, seed) (or resume it) and evaluate its greedy tables."""
+    """Train one (setting, seed) (or resume it) and evaluate its tables as the protocol's
+    evaluation runs them: greedily, or dithering at its ``epsilon``."""
     spec = apply_settings(protocol, setting)
     if epochs or steps:
         spec = spec.scaled(epochs, steps)
@@ -140,12 +142,14 @@ def _job(protocol: Protocol, setting: dict, seed: int, out: str, epochs, steps, 
     ev = spec.evaluation
     scenarios = list(scenarios or ev.maps() or dict.fromkeys(s.scenario for s in spec.stages))
     evaluation = {"scenarios": scenarios, "episodes": episodes or ev.episodes, "steps": steps or ev.steps, "seed": 1000 + seed}
+    if ev.epsilon:  # a greedy evaluation's record stays as it was, so its kept scores still count
+        evaluation["epsilon"] = ev.epsilon
     cache = run_dir / "sweep_evaluation.json"
     if cache.is_file() and json.loads(cache.read_text())["evaluation"] == evaluation:
         scores = json.loads(cache.read_text())["scores"]
     else:
         table = evaluate_tables(spec.task, load_tables(run_dir), scenarios, evaluation["episodes"], evaluation["steps"],
-                                evaluation["seed"], dict(spec.env))  # fmt: skip
+                                evaluation["seed"], dict(spec.env), ev.epsilon)  # fmt: skip
         scores = {f"{measure}@{scenario}": value for (scenario, measure), value in task_scores(spec.task, table, evaluation["steps"]).items()}
         cache.write_text(json.dumps({"evaluation": evaluation, "scores": scores}, indent=1) + "\n")
     for measure in MEASURES[spec.task]:

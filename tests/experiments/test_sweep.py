@@ -2,12 +2,17 @@
 a failed run recorded without stopping the rest, a rerun that skips finished runs, and the same
 table from a real Dask cluster as from local processes."""
 
+import json
+from pathlib import Path
+
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
+from marl_robobo.experiments.measures import evaluate_tables, task_scores
 from marl_robobo.experiments.protocols import load_protocol
+from marl_robobo.experiments.runs import load_tables
 from marl_robobo.experiments.sweep import apply_settings, parse_seeds, parse_values, resolve_key, settings_grid, sweep
 
 OA = load_protocol("obstacle_avoidance")
@@ -49,6 +54,20 @@ def test_a_sweep_writes_one_row_per_run_and_a_rerun_skips_finished_runs(tmp_path
     again = sweep(OA, AXES, [0, 1], tmp_path, workers=1, progress=False, **TINY)
     assert [p.stat().st_mtime_ns for p in checkpoints] == stamps  # nothing was trained again
     pd.testing.assert_frame_equal(again, table)
+
+
+def test_a_sweep_scores_each_table_as_its_protocols_evaluation_runs_it(tmp_path):
+    table = sweep(OA, {"evaluation.epsilon": [0.0, 0.5]}, [0], tmp_path, workers=1, progress=False, **TINY)
+    assert set(table.status) == {"ok"}
+    for _, row in table.iterrows():  # the same table (one seed, one training), greedy and dithering
+        direct = evaluate_tables("obstacle_avoidance", load_tables(row.run), TINY["evaluate"], 1, 25, 1000, dict(OA.env),
+                                 row["evaluation.epsilon"])  # fmt: skip
+        for (scenario, measure), value in task_scores("obstacle_avoidance", direct, 25).items():
+            assert row[f"{measure}@{scenario}"] == pytest.approx(value)
+        kept = json.loads((Path(row.run) / "sweep_evaluation.json").read_text())["evaluation"]
+        assert kept.get("epsilon", 0.0) == row["evaluation.epsilon"]
+    greedy, dithering = table.sort_values("evaluation.epsilon").coverage
+    assert greedy != dithering
 
 
 def test_a_failed_run_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
