@@ -54,7 +54,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from marl_robobo.learning import QTable, allowed_actions, hold_masked_below
+from marl_robobo.learning import QTable, allowed_actions, hold_masked_below, random_action
 from marl_robobo.learning.qtable import write_json_atomic
 
 
@@ -177,11 +177,10 @@ class PolicyScorer:
         """The policy's action in ``state``, or a uniformly random one: always without a policy
         (a random walk, the unit), at ``epsilon`` of the steps with one (an allowed one)."""
         if policy is None:
-            return int(rng.integers(n_actions))
+            return random_action(n_actions, rng)
         if not (self.epsilon and rng.random() < self.epsilon):
             return policy[state]
-        allowed = self._allowed[state] if self._allowed is not None else None
-        return int(rng.integers(n_actions)) if allowed is None else int(allowed[rng.integers(len(allowed))])
+        return random_action(n_actions, rng, self._allowed[state] if self._allowed is not None else None)
 
 
 class ChaseScorer(PolicyScorer):

@@ -2,6 +2,7 @@
 
 from marl_robobo.learning.agents import (
     QLearningAgent, SarsaAgent, allowed_actions, check_epsilon, epsilon_greedy_action, greedy_action, hold_masked_below,
+    random_action,
 )  # fmt: skip
 from marl_robobo.learning.qtable import QTable, QTableMismatch
 from marl_robobo.learning.schedules import ConstantEpsilon, ExponentialEpsilon, LinearEpsilon
@@ -9,4 +10,5 @@ from marl_robobo.learning.schedules import ConstantEpsilon, ExponentialEpsilon, 
 __all__ = [
     "ConstantEpsilon", "ExponentialEpsilon", "LinearEpsilon", "QLearningAgent", "QTable", "QTableMismatch",
     "SarsaAgent", "allowed_actions", "check_epsilon", "epsilon_greedy_action", "greedy_action", "hold_masked_below",
+    "random_action",
 ]  # fmt: skip

@@ -36,16 +36,19 @@ def check_epsilon(epsilon: float) -> float:
     return epsilon
 
 
+def random_action(n_actions: int, rng: np.random.Generator, allowed: np.ndarray | None = None) -> int:
+    """A uniformly random action index: of ``n_actions``, or of ``allowed`` where a mask limits them."""
+    return int(rng.integers(n_actions)) if allowed is None else int(allowed[rng.integers(len(allowed))])
+
+
 def epsilon_greedy_action(values: np.ndarray, epsilon: float, rng: np.random.Generator, allowed: np.ndarray | None = None) -> int:
     """A uniformly random action with probability ``epsilon``, else :func:`greedy_action`
     (with ``epsilon`` 0 no draw is made for it: the greedy policy's draws stay as they are);
     with ``allowed`` (the state's actions an action mask allows), both among those only."""
-    if allowed is None:
-        if epsilon > 0.0 and rng.random() < epsilon:
-            return int(rng.integers(len(values)))
-        return greedy_action(values, rng)
     if epsilon > 0.0 and rng.random() < epsilon:
-        return int(allowed[rng.integers(len(allowed))])
+        return random_action(len(values), rng, allowed)
+    if allowed is None:
+        return greedy_action(values, rng)
     return int(allowed[greedy_action(values[allowed], rng)])
 
 
