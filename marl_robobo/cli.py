@@ -608,11 +608,10 @@ def _driven_by(policy: str, tables: list) -> str:
 def _evaluation_epsilon(table_or_run: Path) -> float:
     """The evaluation epsilon of a run folder's protocol (0 for a table file, or none given)."""
     from marl_robobo.experiments.runs import RunDirectory
+    from marl_robobo.experiments.transfer import evaluation_epsilon
 
     config = RunDirectory(table_or_run).config
-    if not config.is_file():
-        return 0.0
-    return float(json.loads(config.read_text())["protocol"].get("evaluation", {}).get("epsilon", 0.0))
+    return evaluation_epsilon(json.loads(config.read_text())["protocol"]) if config.is_file() else 0.0
 
 
 def _driver(task: str, policy: str, table_path: Path | None, env_options, base: dict | None = None, epsilon: float = 0.0) -> tuple:

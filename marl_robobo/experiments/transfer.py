@@ -42,6 +42,11 @@ def retained(nominal: float, perturbed: float, better: str) -> float:
     return top / bottom
 
 
+def evaluation_epsilon(protocol: dict) -> float:
+    """The evaluation epsilon of a protocol as a run's config.json records it (0: greedy)."""
+    return float(protocol.get("evaluation", {}).get("epsilon", 0.0))
+
+
 def run_info(run_dir: str | Path) -> dict:
     """What transfer needs of a finished run: its task, tables, evaluation settings (its
     epsilon too) and the randomization it trained under."""
@@ -57,7 +62,7 @@ def run_info(run_dir: str | Path) -> dict:
     return {
         "path": str(run.path), "protocol": protocol["name"], "task": protocol["task"], "seed": config["seed"],
         "tables": tables, "env": dict(protocol.get("env", {})), "scenarios": with_held_out(protocol["evaluation"]["scenarios"], protocol["evaluation"].get("held_out_maps", 0)),
-        "steps": int(protocol["evaluation"]["steps"]), "epsilon": float(protocol["evaluation"].get("epsilon", 0.0)),
+        "steps": int(protocol["evaluation"]["steps"]), "epsilon": evaluation_epsilon(protocol),
         "randomization": randomization,
     }  # fmt: skip
 
