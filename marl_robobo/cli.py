@@ -39,6 +39,8 @@ class _Commands(click.Group):
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
+        except (click.exceptions.Exit, click.exceptions.Abort):
+            raise  # click's own ends (a subcommand's --help, Ctrl-C at a prompt) are RuntimeErrors too
         except USER_ERRORS as err:
             if os.environ.get("MARL_ROBOBO_TRACEBACK"):
                 raise

@@ -17,6 +17,13 @@ def test_scenarios_lists_the_builtins():
     assert "protocols" in result.output and "predator_prey_alternating" in result.output
 
 
+def test_every_command_shows_its_help():
+    for command in [None, *main.commands]:
+        result = CliRunner().invoke(main, [command, "--help"] if command else ["--help"])
+        assert result.exit_code == 0, (command, result.output)
+        assert "Usage:" in result.output and "Error" not in result.output
+
+
 def test_rollout_writes_a_gif(tmp_path):
     out = tmp_path / "roll.gif"
     result = CliRunner().invoke(main, ["rollout", "predator_prey", "--steps", "5", "--size", "120", "--out", str(out)])
