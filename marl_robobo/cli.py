@@ -364,7 +364,8 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     Every RUN folder (of `marl-robobo train`) is evaluated on its protocol's evaluation maps,
     as its evaluation runs it (greedily, or dithering at its epsilon; see --epsilon),
     nominally and under each profile, with the same episode seeds. Writes
-    OUT/transfer.csv (run, scenario, profile, measure, nominal, perturbed, retained share, epsilon),
+    OUT/transfer.csv (run, scenario, profile, measure, nominal, perturbed, each with its 95 %
+    bootstrap interval over the episodes, retained share, epsilon),
     OUT/transfer_correlation.csv (Spearman's rank correlation of nominal and perturbed
     scores across runs) and OUT/transfer.png.
     """

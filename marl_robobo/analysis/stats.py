@@ -78,7 +78,12 @@ def bootstrap(values, strata=None, statistic=iqm, resamples: int = RESAMPLES, le
     groups = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)]
     picks = np.concatenate([group[rng.integers(0, group.size, size=(resamples, group.size))] for group in groups], axis=1)
     resampled = values[picks]
-    stats = trim_mean(resampled, 0.25, axis=1) if statistic is iqm else np.array([statistic(row) for row in resampled])
+    if statistic is iqm:
+        stats = trim_mean(resampled, 0.25, axis=1)
+    elif statistic in (np.mean, np.median):
+        stats = statistic(resampled, axis=1)
+    else:
+        stats = np.array([statistic(row) for row in resampled])
     tail = (1.0 - level) / 2.0
     low, high = np.quantile(stats, [tail, 1.0 - tail])
     return Estimate(point, float(low), float(high), int(values.size), name)

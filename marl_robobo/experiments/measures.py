@@ -12,12 +12,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import numpy as np
 import pandas as pd
 
 from marl_robobo.experiments.evaluation import evaluate, evaluate_chase
 from marl_robobo.experiments.policies import TablePolicy
 from marl_robobo.experiments.runs import SINGLE
 from marl_robobo.learning import check_epsilon
+
+if TYPE_CHECKING:
+    from marl_robobo.analysis.stats import Estimate
 
 #: Per task, measure -> (which way is better, how episodes are summarised).
 MEASURES: dict[str, dict[str, tuple[str, str]]] = {
@@ -39,14 +45,25 @@ def episode_measures(task: str, table: pd.DataFrame, steps: int) -> pd.DataFrame
     return table
 
 
+def task_estimates(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], Estimate]:
+    """The task's measures on each scenario of an evaluation table, each with its 95 % percentile
+    bootstrap interval over the episodes: ``{(scenario, measure): Estimate}``. A measure whose
+    episodes differ a lot (a few with a robot looping in a corner, say) gets a wide one."""
+    # Imported here: the analysis package brings matplotlib, which evaluation workers need not load.
+    from marl_robobo.analysis.stats import bootstrap
+
+    episodes = episode_measures(task, table, steps)
+    estimates = {}
+    for measure, (_, how) in MEASURES[task].items():
+        statistic = np.median if how == "median" else np.mean
+        for scenario, values in episodes.groupby("scenario")[measure]:
+            estimates[scenario, measure] = bootstrap(values.to_numpy(dtype=float), statistic=statistic, name=how)
+    return estimates
+
+
 def task_scores(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], float]:
     """The task's measures on each scenario of an evaluation table: ``{(scenario, measure): score}``."""
-    episodes = episode_measures(task, table, steps)
-    scores = {}
-    for measure, (_, how) in MEASURES[task].items():
-        for scenario, values in episodes.groupby("scenario")[measure]:
-            scores[scenario, measure] = float(values.median() if how == "median" else values.mean())
-    return scores
+    return {key: estimate.value for key, estimate in task_estimates(task, table, steps).items()}
 
 
 def check_table_epsilon(task: str, epsilon: float) -> float:

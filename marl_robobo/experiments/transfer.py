@@ -7,7 +7,9 @@ or dithering at the evaluation's ``epsilon`` (a table polished to run that way),
 another epsilon.
 
 The retained share is perturbed / nominal for a measure where higher is better and nominal /
-perturbed where lower is better (1 where both are 0). Across runs, the Spearman rank correlation
+perturbed where lower is better (1 where both are 0). Each score comes with its 95 % bootstrap
+interval over the episodes (``nominal_low``, ``nominal_high``, ``perturbed_low``,
+``perturbed_high``): whether a table stays under a bound is only as sure as that. Across runs, the Spearman rank correlation
 of nominal and perturbed scores (the sim-vs-real correlation of Kadian et al. 2020) says whether
 the tables that score better in simulation also score better on the "real" side. Each profile's
 ``position`` says where it lies against the run's training randomization: ``centre``,
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -27,11 +30,14 @@ from marl_robobo.experiments.measures import (
     MEASURES,
     check_table_epsilon,
     evaluate_tables,
-    task_scores,
+    task_estimates,
 )
 from marl_robobo.experiments.runs import RunDirectory, load_tables
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
+
+if TYPE_CHECKING:
+    from marl_robobo.analysis.stats import Estimate
 
 
 def retained(nominal: float, perturbed: float, better: str) -> float:
@@ -76,10 +82,10 @@ def run_epsilon(info: dict, epsilon: float | None) -> float:
         raise ValueError(f"{info['path']}: {err}") from None
 
 
-def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsilon: float) -> dict[tuple[str, str], float]:
+def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsilon: float) -> dict[tuple[str, str], Estimate]:
     options = {**info["env"], "reality": profile}
     evaluation = evaluate_tables(info["task"], info["tables"], info["scenarios"], episodes, steps, seed, options, epsilon)
-    return task_scores(info["task"], evaluation, steps)
+    return task_estimates(info["task"], evaluation, steps)
 
 
 def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None = None, seed: int = 1000,
@@ -97,13 +103,14 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
         profile = load_reality(name)
         position = ranges.position(base, profile)
         perturbed = _scores(info, name, episodes, steps, seed, epsilon)
-        for (scenario, measure), value in nominal.items():
-            better = MEASURES[info["task"]][measure][0]
+        for (scenario, measure), before in nominal.items():
+            better, after = MEASURES[info["task"]][measure][0], perturbed[scenario, measure]
             rows.append({
                 "run": info["path"], "protocol": info["protocol"], "task": info["task"], "seed": info["seed"],
                 "scenario": scenario, "profile": profile.name, "position": position, "measure": measure, "better": better,
-                "nominal": value, "perturbed": perturbed[scenario, measure],
-                "retained": retained(value, perturbed[scenario, measure], better), "episodes": episodes, "epsilon": epsilon,
+                "nominal": before.value, "nominal_low": before.low, "nominal_high": before.high,
+                "perturbed": after.value, "perturbed_low": after.low, "perturbed_high": after.high,
+                "retained": retained(before.value, after.value, better), "episodes": episodes, "epsilon": epsilon,
             })  # fmt: skip
     return pd.DataFrame(rows)
 

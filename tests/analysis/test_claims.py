@@ -147,6 +147,14 @@ def test_a_stratified_bootstrap_keeps_each_stratum_whole():
     assert plain.low < 5.0 < plain.high
 
 
+def test_the_mean_and_median_resample_in_one_go_as_one_by_one():
+    values = np.random.default_rng(3).exponential(2.0, size=23)
+    for statistic in (np.mean, np.median):
+        at_once, one_by_one = bootstrap(values, statistic=statistic), bootstrap(values, statistic=lambda row, f=statistic: f(row))
+        assert (at_once.value, at_once.low, at_once.high) == pytest.approx((one_by_one.value, one_by_one.low, one_by_one.high), rel=1e-12)
+        assert at_once.low < at_once.value < at_once.high
+
+
 def test_estimates_average_each_run_before_the_iqm():
     table = pd.DataFrame({"policy": ["learned"] * 6, "run": [0, 0, 0, 1, 1, 2], "x": [1.0, 1.0, 4.0, 3.0, 3.0, 2.0]})
     text = estimates(table, "x", ["policy"]).loc["learned"]

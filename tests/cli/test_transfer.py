@@ -34,6 +34,9 @@ def test_transfer_writes_the_table_the_correlations_and_the_figure(tiny_runs, tm
     assert set(table.profile) == {"robobo_hardware", "stress"}
     assert set(table.measure) == {"crashes_per_1000_steps", "coverage"}
     assert len(table) == 6 * 2 * 4 * 2  # runs x profiles x maps x measures
+    for score in ("nominal", "perturbed"):  # each with its bootstrap interval over the episodes
+        assert ((table[f"{score}_low"] <= table[score]) & (table[score] <= table[f"{score}_high"])).all()
+    assert (table.perturbed_high > table.perturbed_low).any()
     coverage = table[table.measure == "coverage"]
     assert (coverage.retained.round(9) == (coverage.perturbed / coverage.nominal).round(9)).all()
     # A nominal-trained run saw no randomization; the DR runs saw ranges whose centre neither profile sits at.
