@@ -45,25 +45,30 @@ def episode_measures(task: str, table: pd.DataFrame, steps: int) -> pd.DataFrame
     return table
 
 
-def task_estimates(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], Estimate]:
-    """The task's measures on each scenario of an evaluation table, each with its 95 % percentile
-    bootstrap interval over the episodes: ``{(scenario, measure): Estimate}``. A measure whose
-    episodes differ a lot (a few with a robot looping in a corner, say) gets a wide one."""
-    # Imported here: the analysis package brings matplotlib, which evaluation workers need not load.
-    from marl_robobo.analysis.stats import bootstrap
-
+def _summaries(task: str, table: pd.DataFrame, steps: int):
+    """``(scenario, measure, the episodes' values, the statistic that summarises them, its name)``
+    for each of the task's measures on each scenario of an evaluation table."""
     episodes = episode_measures(task, table, steps)
-    estimates = {}
     for measure, (_, how) in MEASURES[task].items():
         statistic = np.median if how == "median" else np.mean
         for scenario, values in episodes.groupby("scenario")[measure]:
-            estimates[scenario, measure] = bootstrap(values.to_numpy(dtype=float), statistic=statistic, name=how)
-    return estimates
+            yield scenario, measure, values.to_numpy(dtype=float), statistic, how
 
 
 def task_scores(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], float]:
     """The task's measures on each scenario of an evaluation table: ``{(scenario, measure): score}``."""
-    return {key: estimate.value for key, estimate in task_estimates(task, table, steps).items()}
+    return {(scenario, measure): float(statistic(values)) for scenario, measure, values, statistic, _ in _summaries(task, table, steps)}
+
+
+def task_estimates(task: str, table: pd.DataFrame, steps: int) -> dict[tuple[str, str], Estimate]:
+    """:func:`task_scores`, each with its 95 % percentile bootstrap interval over the episodes:
+    ``{(scenario, measure): Estimate}``. A measure whose episodes differ a lot (a few with a
+    robot looping in a corner, say) gets a wide one."""
+    # Imported here: the analysis package brings matplotlib, which evaluation workers need not load.
+    from marl_robobo.analysis.stats import bootstrap
+
+    return {(scenario, measure): bootstrap(values, statistic=statistic, name=how)
+            for scenario, measure, values, statistic, how in _summaries(task, table, steps)}  # fmt: skip
 
 
 def check_table_epsilon(task: str, epsilon: float) -> float:

@@ -9,9 +9,10 @@ another epsilon.
 The retained share is perturbed / nominal for a measure where higher is better and nominal /
 perturbed where lower is better (1 where both are 0). Each score comes with its 95 % bootstrap
 interval over the episodes (``nominal_low``, ``nominal_high``, ``perturbed_low``,
-``perturbed_high``): whether a table stays under a bound is only as sure as that. Across runs, the Spearman rank correlation
-of nominal and perturbed scores (the sim-vs-real correlation of Kadian et al. 2020) says whether
-the tables that score better in simulation also score better on the "real" side. Each profile's
+``perturbed_high``): whether a table stays under a bound is only as sure as that. Across runs,
+the Spearman rank correlation of nominal and perturbed scores (the sim-vs-real correlation of
+Kadian et al. 2020) says whether the tables that score better in simulation also score better
+on the "real" side. Each profile's
 ``position`` says where it lies against the run's training randomization: ``centre``,
 ``inside`` or ``outside`` (see :meth:`~marl_robobo.sim.reality.RealityRanges.position`).
 """
