@@ -12,9 +12,9 @@ interval over the episodes (``nominal_low``, ``nominal_high``, ``perturbed_low``
 ``perturbed_high``): whether a table stays under a bound is only as sure as that. Across runs,
 the Spearman rank correlation of nominal and perturbed scores (the sim-vs-real correlation of
 Kadian et al. 2020) says whether the tables that score better in simulation also score better
-on the "real" side. Each profile's
-``position`` says where it lies against the run's training randomization: ``centre``,
-``inside`` or ``outside`` (see :meth:`~marl_robobo.sim.reality.RealityRanges.position`).
+on the "real" side. Each profile's ``position`` says where it lies against the run's training
+randomization: ``centre``, ``inside`` or ``outside`` (see
+:meth:`~marl_robobo.sim.reality.RealityRanges.position`).
 """
 
 from __future__ import annotations
