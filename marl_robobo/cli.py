@@ -356,7 +356,7 @@ def crossplay(runs, episodes, steps, seed, workers, out):
 @click.option("--workers", type=click.IntRange(1), help="Processes to evaluate in. Default: one per core.")
 @click.option("--epsilon", type=click.FloatRange(0, 1),
               help="A single-robot table takes a uniformly random action at this share of the steps. "
-              "Default: its protocol's evaluation epsilon (0, greedy, unless the table is polished to dither).")  # fmt: skip
+              "Default: its protocol's evaluation epsilon (0, greedy, unless its protocol dithers: obstacle_avoidance_dr, foraging_general).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("transfer"), show_default=True)
 def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     """Score finished runs' tables nominally and under reality profiles.
@@ -437,9 +437,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--epsilon", type=click.FloatRange(0, 1),
               help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one. "
-              "Default: 0 (greedy).")  # fmt: skip
+              "Default: a run folder's protocol's evaluation epsilon, as transfer scores it (0, greedy, for a table file).")  # fmt: skip
 def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
-    """Run a saved table's greedy policy on a Robobo, with a live display and a log.
+    """Run a saved table's policy on a Robobo, with a live display and a log.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train` (obstacle avoidance
     or foraging). Only timed moves of two control periods are sent, so a robot whose link
@@ -463,9 +463,9 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
     except (FileNotFoundError, QTableMismatch) as err:
         raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
     if epsilon is None:
-        epsilon, polished = 0.0, _evaluation_epsilon(table_or_run)
-        if polished:
-            click.echo(f"note: this run's protocol evaluates its table dithering (--epsilon {polished:g}); running it greedily")
+        epsilon = _evaluation_epsilon(table_or_run)
+        if epsilon:
+            click.echo(f"note: dithering at --epsilon {epsilon:g}, as this run's protocol evaluates its table (--epsilon 0: greedy)")
     with tqdm(total=steps, desc="deploy", unit="step") as bar:
 
         def display(deployment, row):

@@ -236,7 +236,7 @@ def deploy(
             outcome = "interrupted"
         except (StaleData, RobotLinkError):
             outcome = "stopped"
-        summary = {"outcome": outcome, **run.summary}
+        summary = {"outcome": outcome, "epsilon": epsilon, **run.summary}
         if fake is not None:
             fake.wait_for(lambda: fake.commands and fake.commands[-1][1:3] == (0, 0))  # the stop is on its way
             summary.update(simulated_crashes=fake.crashes, crashes_per_1000_steps=1000.0 * fake.crashes / max(run.steps, 1),

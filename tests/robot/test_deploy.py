@@ -254,17 +254,26 @@ def test_fake_robobo_names_a_port_in_use(fake_factory):
     assert result.exit_code == 1 and f"cannot serve on 127.0.0.1:{fake.port}" in result.output
 
 
-def test_deploying_a_run_polished_to_dither_says_that_it_runs_greedily(tmp_path):
+def test_a_run_is_deployed_as_its_protocol_evaluates_it_unless_told_an_epsilon(tmp_path):
+    import json
+
     from click.testing import CliRunner
 
     from marl_robobo.cli import main
 
     turn_away_table(tmp_path)
-    (tmp_path / "config.json").write_text('{"protocol": {"evaluation": {"epsilon": 0.1}}}')
-    command = ["deploy", str(tmp_path), "--robot", "sim:oa_walls", "--steps", "3", "--speed", "5"]
-    result = CliRunner().invoke(main, command)
-    assert result.exit_code == 0, result.output
-    assert "evaluates its table dithering (--epsilon 0.1); running it greedily" in result.output
-    result = CliRunner().invoke(main, [*command, "--epsilon", "0.1"])
-    assert result.exit_code == 0, result.output
-    assert "dithering" not in result.output and "finished 3 steps" in result.output
+    (tmp_path / "config.json").write_text('{"protocol": {"evaluation": {"epsilon": 0.9}}}')
+    log = tmp_path / "log"
+    command = ["deploy", str(tmp_path), "--robot", "sim:oa_walls", "--steps", "60", "--speed", "20", "--log", str(log)]
+    runs = {}
+    for name, extra in {"protocol's": [], "greedy": ["--epsilon", "0"]}.items():
+        result = CliRunner().invoke(main, [*command, *extra])
+        assert result.exit_code == 0, result.output
+        runs[name] = (result.output, json.loads((log / "summary.json").read_text()))
+    output, dithering = runs["protocol's"]
+    assert "dithering at --epsilon 0.9, as this run's protocol evaluates its table" in output and dithering["epsilon"] == 0.9
+    output, greedy = runs["greedy"]
+    assert "dithering" not in output and greedy["epsilon"] == 0.0
+    # The turn-away table drives forwards in the open; dithering at 0.9 of the steps seldom does.
+    forwards = {name: summary["actions"].get("forwards", 0) / summary["steps"] for name, summary in (("greedy", greedy), ("dithering", dithering))}
+    assert forwards["greedy"] > forwards["dithering"] + 0.15, forwards
