@@ -371,7 +371,7 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     """
     from marl_robobo.analysis.plots import save_figure
     from marl_robobo.analysis.transfer import plot_transfer
-    from marl_robobo.experiments.transfer import rank_correlations, summary
+    from marl_robobo.experiments.transfer import SAFE_CRASHES, rank_correlations, safe_runs, summary
     from marl_robobo.experiments.transfer import transfer as run
 
     profiles = list(profiles) or ["robobo_hardware", "stress"]
@@ -386,6 +386,8 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     correlations.to_csv(out / "transfer_correlation.csv", index=False)
     save_figure(plot_transfer(table), out / "transfer.png")
     click.echo("median over runs:\n" + summary(table).to_string())
+    if (table.task == "obstacle_avoidance").any():
+        click.echo(f"runs at most {SAFE_CRASHES:g} crashes per 1000 steps on every map:\n" + safe_runs(table).round(3).to_string())
     click.echo("rank correlation of nominal and perturbed scores across runs:\n" + correlations.round(2).to_string(index=False))
     click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
 

@@ -25,6 +25,7 @@ from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.experiments.runs import run_dir_name
 from marl_robobo.experiments.training import train
+from marl_robobo.experiments.transfer import SAFE_CRASHES, safe_runs
 from marl_robobo.experiments.transfer import summary as summary_of_transfer
 from marl_robobo.experiments.transfer import transfer_run
 from marl_robobo.learning import QTable
@@ -312,10 +313,9 @@ def _transfer_section(transfers: pd.DataFrame, tasks) -> list[str]:
         lines.append(summary.to_markdown(index=False) + "\n")
         hardware = table[(table.profile == "robobo_hardware") & (table.protocol == RANDOMIZED[task])]
         if task == "obstacle_avoidance":
-            crashes = hardware[hardware.measure == "crashes_per_1000_steps"]
-            safe = crashes.groupby("run").perturbed.max() <= 2.0
-            lines.append(f"Under robobo_hardware, {int(safe.sum())} of {len(safe)} randomized tables crash at most "
-                         "2 times per 1000 steps on every map.\n")  # fmt: skip
+            safe = safe_runs(hardware).iloc[0]
+            lines.append(f"Under robobo_hardware, {safe.safe} of {safe.runs} randomized tables crash at most "
+                         f"{SAFE_CRASHES:g} times per 1000 steps on every map.\n")  # fmt: skip
         else:
             kept = hardware.groupby("measure").retained.median()
             lines.append("Under robobo_hardware, the randomized tables keep a median of "

@@ -147,3 +147,19 @@ def summary(table: pd.DataFrame) -> pd.DataFrame:
         .median()
         .round(3)
     )
+
+
+#: Crashes per 1000 steps that an obstacle-avoidance table stays at or under, on every map, to count as safe.
+SAFE_CRASHES = 2.0
+
+
+def safe_runs(table: pd.DataFrame, bound: float = SAFE_CRASHES) -> pd.DataFrame:
+    """Per protocol and profile of obstacle-avoidance rows: how many runs crash at most
+    ``bound`` times per 1000 steps on every map under the profile (``safe``) and nominally
+    (``safe_nominally``), and the median over runs of the worst map's crash rate."""
+    crashes = table[table.measure == "crashes_per_1000_steps"]
+    worst = crashes.groupby(["protocol", "profile", "run"])[["nominal", "perturbed"]].max().groupby(level=["protocol", "profile"])
+    return pd.DataFrame({
+        "runs": worst.size(), "safe": worst.perturbed.apply(lambda w: int((w <= bound).sum())),
+        "safe_nominally": worst.nominal.apply(lambda w: int((w <= bound).sum())), "median_worst_map": worst.perturbed.median(),
+    })  # fmt: skip

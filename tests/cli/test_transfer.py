@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
-from marl_robobo.experiments.transfer import retained, transfer_run
+from marl_robobo.experiments.transfer import retained, safe_runs, transfer_run
 from marl_robobo.sim.scenario import builtin_dir
 
 
@@ -44,6 +44,19 @@ def test_transfer_writes_the_table_the_correlations_and_the_figure(tiny_runs, tm
     correlations = pd.read_csv(out / "transfer_correlation.csv")
     assert set(correlations.runs) == {6} and correlations.spearman.between(-1, 1).any()
     assert (out / "transfer.png").stat().st_size > 10_000
+    assert "runs at most 2 crashes per 1000 steps on every map" in result.output
+
+
+def test_a_run_is_safe_when_it_crashes_at_most_twice_per_1000_steps_on_every_map():
+    rows = [("a", "walls", 0.5, 1.0), ("a", "maze", 1.5, 2.0), ("b", "walls", 0.0, 2.5), ("b", "maze", 3.0, 0.5),
+            ("c", "walls", 0.1, 0.2), ("c", "maze", 0.3, 0.4)]  # fmt: skip
+    table = pd.DataFrame([{"protocol": "p", "profile": "robobo_hardware", "run": run, "scenario": scenario,
+                           "measure": "crashes_per_1000_steps", "nominal": nominal, "perturbed": perturbed}
+                          for run, scenario, nominal, perturbed in rows])  # fmt: skip
+    coverage = table.assign(measure="coverage", nominal=9.0, perturbed=9.0)  # no crash rate: not counted
+    safe = safe_runs(pd.concat([table, coverage])).loc[("p", "robobo_hardware")]
+    assert (safe.runs, safe.safe, safe.safe_nominally) == (3, 2, 2)  # b crashes 2.5 under the profile, 3.0 nominally
+    assert safe.median_worst_map == 2.0  # worst maps 2.0, 2.5 and 0.4
 
 
 def test_transfer_names_a_bad_profile_and_a_folder_that_is_no_run(tiny_runs, tmp_path):
