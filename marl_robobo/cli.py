@@ -356,7 +356,7 @@ def crossplay(runs, episodes, steps, seed, workers, out):
 @click.option("--workers", type=click.IntRange(1), help="Processes to evaluate in. Default: one per core.")
 @click.option("--epsilon", type=click.FloatRange(0, 1),
               help="A single-robot table takes a uniformly random action at this share of the steps. "
-              "Default: its protocol's evaluation epsilon (0, greedy, unless its protocol dithers: obstacle_avoidance_dr, foraging_general).")  # fmt: skip
+              "Default: its protocol's evaluation epsilon (0, greedy, unless the table is polished to dither).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("transfer"), show_default=True)
 def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     """Score finished runs' tables nominally and under reality profiles.

@@ -294,11 +294,9 @@ def _transfer_section(transfers: pd.DataFrame, tasks) -> list[str]:
     """Medians over seeds of each table's scores under each profile, with the verdict of the
     targets: a randomized table keeps at least 80 % of its nominal performance under
     ``robobo_hardware`` (obstacle avoidance: at most 2 crashes per 1000 steps on every map)."""
-    dithering = transfers[transfers.epsilon > 0].groupby("protocol").epsilon.first()
-    how = "greedily" + "".join(f"; `{protocol}` dithering, a random action at {epsilon:g} of the steps" for protocol, epsilon in dithering.items())
     lines = [
         "\n## Sim-to-real transfer\n",
-        f"Each table is evaluated as its protocol evaluates it ({how}), nominally and under the reality profiles {', '.join(TRANSFER_PROFILES)} "
+        f"Each table is evaluated greedily, nominally and under the reality profiles {', '.join(TRANSFER_PROFILES)} "
         f"(`scenarios/reality/`), with the same episode seeds ({int(transfers.episodes.iloc[0])} episodes per map); "
         "the randomized protocols train under ranges whose centre neither profile sits at. Medians over seeds; "
         "`retained` is the share of nominal performance kept (for a measure where lower is better, nominal / "
@@ -314,7 +312,7 @@ def _transfer_section(transfers: pd.DataFrame, tasks) -> list[str]:
         hardware = table[(table.profile == "robobo_hardware") & (table.protocol == RANDOMIZED[task])]
         if task == "obstacle_avoidance":
             safe = safe_runs(hardware).iloc[0]
-            lines.append(f"Under robobo_hardware, {safe.safe} of {safe.runs} randomized tables crash at most "
+            lines.append(f"Under robobo_hardware, {int(safe.safe)} of {int(safe.runs)} randomized tables crash at most "
                          f"{SAFE_CRASHES:g} times per 1000 steps on every map.\n")  # fmt: skip
         else:
             kept = hardware.groupby("measure").retained.median()

@@ -3,8 +3,8 @@
 Each run's table is evaluated nominally and under each profile, with the same episode seeds,
 on its protocol's evaluation scenarios, and scored on its task's own measures (see
 :mod:`marl_robobo.experiments.measures`). It runs as its protocol's evaluation runs it: greedily,
-or dithering at the evaluation's ``epsilon`` (``obstacle_avoidance_dr``, ``foraging_general``),
-unless told another epsilon.
+or dithering at the evaluation's ``epsilon`` (a table polished to run that way), unless told
+another epsilon.
 
 The retained share is perturbed / nominal for a measure where higher is better and nominal /
 perturbed where lower is better (1 where both are 0). Each score comes with its 95 % bootstrap
