@@ -158,8 +158,7 @@ def safe_runs(table: pd.DataFrame, bound: float = SAFE_CRASHES) -> pd.DataFrame:
     ``bound`` times per 1000 steps on every map under the profile (``safe``) and nominally
     (``safe_nominally``), and the median over runs of the worst map's crash rate."""
     crashes = table[table.measure == "crashes_per_1000_steps"]
-    worst = crashes.groupby(["protocol", "profile", "run"])[["nominal", "perturbed"]].max().groupby(level=["protocol", "profile"])
-    return pd.DataFrame({
-        "runs": worst.size(), "safe": worst.perturbed.apply(lambda w: int((w <= bound).sum())),
-        "safe_nominally": worst.nominal.apply(lambda w: int((w <= bound).sum())), "median_worst_map": worst.perturbed.median(),
-    })  # fmt: skip
+    worst = crashes.groupby(["protocol", "profile", "run"])[["nominal", "perturbed"]].max()
+    by_profile, safe = worst.groupby(level=["protocol", "profile"]), (worst <= bound).groupby(level=["protocol", "profile"]).sum()
+    return pd.DataFrame({"runs": by_profile.size(), "safe": safe.perturbed, "safe_nominally": safe.nominal,
+                         "median_worst_map": by_profile.perturbed.median()})  # fmt: skip
