@@ -270,6 +270,7 @@ def test_a_run_is_deployed_as_its_protocol_evaluates_it_unless_told_an_epsilon(t
         result = CliRunner().invoke(main, [*command, *extra])
         assert result.exit_code == 0, result.output
         runs[name] = (result.output, json.loads((log / "summary.json").read_text()))
+        assert runs[name][1]["outcome"] == "finished" and runs[name][1]["steps"] == 60, runs[name][1]
     output, dithering = runs["protocol's"]
     assert "dithering at --epsilon 0.9, as this run's protocol evaluates its table" in output and dithering["epsilon"] == 0.9
     output, greedy = runs["greedy"]
