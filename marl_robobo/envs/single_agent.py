@@ -32,7 +32,7 @@ from marl_robobo.sim.scenario import Scenario
 from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
 from marl_robobo.tasks.perception import BlobStates
-from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts, oa_task_states
+from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
 
 
 class RoboboTaskEnv(gym.Env):
@@ -229,6 +229,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     wins, then the side with the stronger reading (both sides at once count as front), then
     both back sensors, back-left, back-right. With ``ir_priority="stronger"`` the back states
     win instead whenever a back sensor reads higher than every front one.
+    ``side_memory`` adds two free-space states (7 and 8) and ``split_back`` one at the end: with
+    both back sensors lit, state 5 (``object_back_both_left_nearer``) when the left one reads
+    at least as high, the last (``object_back_both_right_nearer``) when the right one is higher.
 
     ``features``: ``Box(0, max_reading, (8,), float32)``, the eight IR readings in the order
     BackL, BackR, FrontL, FrontR, FrontC, FrontRR, BackC, FrontLL. ``normalized``: the same
@@ -271,7 +274,9 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     ``collision_reward`` and ``coverage_reward`` (see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`),
     ``reverse_speed`` (the wheel command of ``backwards``, 60), ``side_memory`` (steps an
     obstacle that left the side sensors is remembered, adding two states; 0, the paper's 7
-    states), ``mask_reverse_behind`` (no reversing action in the states with an obstacle behind,
+    states), ``split_back`` (the state with both back sensors told apart by the nearer side,
+    one state more: see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off),
+    ``mask_reverse_behind`` (no reversing action in the states with an obstacle behind,
     for the policies read from a table and the refinement's climbs: see
     :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off), ``render_mode`` (``"rgb_array"``),
     ``reality`` (a reality profile: a name in ``scenarios/reality/``, a path or a
@@ -297,27 +302,27 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         coverage_reward: float = 0.0,
         reverse_speed: int = 60,
         side_memory: int = 0,
+        split_back: bool = False,
         mask_reverse_behind: bool = False,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        if not isinstance(mask_reverse_behind, (bool, np.bool_)):
-            raise ValueError(f"mask_reverse_behind must be true or false, got {mask_reverse_behind!r}")
+        for name, value in (("split_back", split_back), ("mask_reverse_behind", mask_reverse_behind)):
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{name} must be true or false, got {value!r}")
         if isinstance(side_memory, bool) or not isinstance(side_memory, int) or not 0 <= side_memory <= 50:
             raise ValueError(f"side_memory must be a whole number of steps, 0 (the paper's 7 states) to 50, got {side_memory!r}")
         reality = load_reality(reality)
-        states, rewards = oa_task_states(side_memory)
         task = ObstacleAvoidance(
             ir=ir_states(reality.scenario_for(sc), ir_threshold, ir_priority),
             progress_reward=progress_reward,
             collision_reward=collision_reward,
             coverage_reward=coverage_reward,
             side_memory=side_memory,
+            split_back=bool(split_back),
             mask_reverse_behind=bool(mask_reverse_behind),
-            states=states,
-            state_rewards=rewards,
             actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),
         )
         super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

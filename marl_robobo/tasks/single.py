@@ -48,6 +48,11 @@ _BAD_DECISIONS = {
 OA_MEMORY_STATES: tuple[str, ...] = ("nothing_object_was_left", "nothing_object_was_right")
 _MEMORY_BAD_DECISIONS = {(7, "up_left"), (7, "back_right"), (8, "up_right"), (8, "back_left")}
 
+#: With ``split_back``: "object_back_left_and_right" told apart by the back side that reads
+#: higher, the left (ties too) or the right. The first keeps the state's index (5), the second
+#: comes last.
+OA_SPLIT_BACK_STATES: tuple[str, str] = ("object_back_both_left_nearer", "object_back_both_right_nearer")
+
 FORAGING_STATES: tuple[str, ...] = target_states("target")
 FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
 #: With ``search_steps``: "nothing" for longer than that, paid as "nothing" is.
@@ -85,6 +90,14 @@ class ObstacleAvoidance:
     from then sits beside the robot, where no sensor looks, and the paper's table cannot tell
     that from open floor (see :func:`oa_task_states`).
 
+    ``split_back`` (off by default) tells "object_back_left_and_right" apart by the back side
+    that reads higher: ``object_back_both_left_nearer`` (state 5, ties too) and
+    ``object_back_both_right_nearer`` (the last state). The paper's state does not say which side
+    the obstacle behind lies on, and a table that turns one way there drives into a wall on
+    that side again and again: with a wall on the right, reversing to the right away from it
+    until both back sensors see it, then forwards to the right, into it. Reversing towards the
+    nearer side is a bad decision there, as in "object back left" and "right".
+
     ``mask_reverse_behind`` (off by default) masks every reversing action (both wheels
     backwards or still) in the states that name an obstacle behind (:attr:`action_mask`): with
     the ``"stronger"`` IR priority such a state means the obstacle behind is the nearest thing
@@ -99,6 +112,7 @@ class ObstacleAvoidance:
     collision_reward: float = 0.0
     coverage_reward: float = 0.0
     side_memory: int = 0
+    split_back: bool = False
     mask_reverse_behind: bool = False
     name: str = "obstacle_avoidance"
     states: tuple[str, ...] = OA_STATES
@@ -106,10 +120,22 @@ class ObstacleAvoidance:
     state_rewards: tuple[float, ...] = OA_REWARDS
     needs_camera: bool = False
 
+    def __post_init__(self):
+        if self.states == OA_STATES and (self.side_memory or self.split_back):
+            states, rewards = oa_task_states(self.side_memory, self.split_back)
+            object.__setattr__(self, "states", states)
+            object.__setattr__(self, "state_rewards", rewards)
+
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
         obstacle = self.ir.classify(readings)
-        if not self.side_memory:
-            return _OA_STATE_OF[obstacle]
+        state = self._remembered(obstacle, memory) if self.side_memory else _OA_STATE_OF[obstacle]
+        if self.split_back and obstacle == Obstacle.BACK_BOTH:
+            g = self.ir.strongest_by_group(readings)
+            return len(self.states) - 1 if g["back_right"] > g["back_left"] else state
+        return state
+
+    def _remembered(self, obstacle: Obstacle, memory: dict) -> int:
+        """The state with side memory: free space just after an obstacle left a side sensor."""
         if obstacle in (Obstacle.LEFT, Obstacle.RIGHT):
             memory["side"], memory["age"] = obstacle, 0
         elif obstacle == Obstacle.NONE and memory.get("side") is not None:
@@ -142,14 +168,21 @@ class ObstacleAvoidance:
         return terms
 
     def bad_decision(self, state: int, action: Action) -> bool:
+        if self.split_back and state in (5, len(self.states) - 1):
+            return action.name == ("back_left" if state == 5 else "back_right")
         return (state, action.name) in _BAD_DECISIONS or (state, action.name) in _MEMORY_BAD_DECISIONS
 
 
-def oa_task_states(side_memory: int) -> tuple[tuple[str, ...], tuple[float, ...]]:
-    """The obstacle-avoidance state labels and rewards: the paper's 7, or 9 with side memory."""
-    if not side_memory:
-        return OA_STATES, OA_REWARDS
-    return (*OA_STATES, *OA_MEMORY_STATES), (*OA_REWARDS, 1.0, 1.0)
+def oa_task_states(side_memory: int, split_back: bool = False) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """The obstacle-avoidance state labels and rewards: the paper's 7, two more with side
+    memory, and with ``split_back`` state 5 relabelled and one more at the end."""
+    states, rewards = list(OA_STATES), list(OA_REWARDS)
+    if side_memory:
+        states, rewards = [*states, *OA_MEMORY_STATES], [*rewards, 1.0, 1.0]
+    if split_back:
+        states[5] = OA_SPLIT_BACK_STATES[0]
+        states, rewards = [*states, OA_SPLIT_BACK_STATES[1]], [*rewards, rewards[5]]
+    return tuple(states), tuple(rewards)
 
 
 @dataclass(frozen=True)

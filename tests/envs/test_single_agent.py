@@ -170,6 +170,24 @@ def test_mask_reverse_behind_masks_reversing_where_an_obstacle_is_behind():
         ObstacleAvoidanceEnv(mask_reverse_behind="yes")
 
 
+def test_split_back_adds_a_state_the_robot_meets_reversing_into_a_wall():
+    check_env(ObstacleAvoidanceEnv(split_back=True), skip_render_check=True)
+    env = ObstacleAvoidanceEnv("oa_walls", split_back=True)
+    assert env.observation_space.n == 8 and env.task.states[-1] == "object_back_both_right_nearer"
+    backwards = [a.name for a in env.task.actions].index("backwards")
+    seen = set()
+    for episode in range(4):  # reverse from random poses until both back sensors see a wall
+        env.reset(seed=episode)
+        for _ in range(200):
+            state = env.step(backwards)[0]
+            if env.task.states[state].startswith("object_back_both"):
+                seen.add(env.task.states[state])
+                break
+    assert seen  # reversing into a wall, the robot meets a split state
+    with pytest.raises(ValueError, match="split_back must be true or false"):
+        ObstacleAvoidanceEnv(split_back="yes")
+
+
 def test_a_tables_policy_keeps_to_the_mask_greedy_and_dithering():
     from marl_robobo.experiments.policies import TablePolicy
     from marl_robobo.learning import QTable

@@ -215,3 +215,38 @@ def test_side_memory_tells_free_space_from_an_obstacle_just_turned_away_from():
     assert [paper.states[paper.state(r, None, {})] for r in (left, free)] == ["object_left", "nothing"]
     assert len(states) == 9 and rewards[-2:] == (1.0, 1.0)
     assert task.bad_decision(7, paper.actions[1]) and not task.bad_decision(7, paper.actions[2])  # up_left turns back into it
+
+
+def wall_behind(distance: float, tilt_deg: float) -> str:
+    """A 60 cm wall across the robot's back, ``distance`` m behind it, its left end turned
+    towards the robot by a negative tilt and its right end by a positive one."""
+    return f"[[boxes]]\nx = {1.0 - distance}\ny = 1.0\nwidth = 0.02\nlength = 0.6\nangle_deg = {tilt_deg}\n"
+
+
+@pytest.mark.parametrize("tilt, expected", [(-20, "object_back_both_left_nearer"), (-10, "object_back_both_left_nearer"),
+                                            (10, "object_back_both_right_nearer"), (20, "object_back_both_right_nearer")])  # fmt: skip
+def test_split_back_tells_which_side_of_a_wall_behind_is_nearer(make_scenario, tilt, expected):
+    split = ObstacleAvoidance(split_back=True)
+    assert oa_state(make_scenario, wall_behind(0.2, tilt), split) == expected
+    assert oa_state(make_scenario, wall_behind(0.2, tilt)) == "object_back_left_and_right"  # the paper's state
+    # the other states are the paper's
+    assert oa_state(make_scenario, box_at(150, 0.21), split) == "object_back_left"
+    assert oa_state(make_scenario, box_at(0, 0.2), split) == "object_front"
+
+
+def test_split_back_adds_one_state_after_the_others_and_masks_reversing_there():
+    from marl_robobo.tasks.single import OA_SPLIT_BACK_STATES
+
+    split = ObstacleAvoidance(split_back=True, mask_reverse_behind=True)
+    assert split.states == (*OA_STATES[:5], OA_SPLIT_BACK_STATES[0], "nothing", OA_SPLIT_BACK_STATES[1])
+    assert split.state_rewards == (*OA_REWARDS, -1)
+    both = ObstacleAvoidance(split_back=True, side_memory=3)
+    assert both.states[-3:] == ("nothing_object_was_left", "nothing_object_was_right", OA_SPLIT_BACK_STATES[1])
+    actions = {a.name: i for i, a in enumerate(split.actions)}
+    for state in (5, 7):
+        allowed = {a.name for a, ok in zip(split.actions, split.action_mask[state]) if ok}
+        assert allowed == {"forwards", "up_left", "up_right"}
+    # reversing towards the nearer side is the bad decision, as in "object back left" and "right"
+    assert split.bad_decision(5, split.actions[actions["back_left"]]) and not split.bad_decision(5, split.actions[actions["back_right"]])
+    assert split.bad_decision(7, split.actions[actions["back_right"]]) and not split.bad_decision(7, split.actions[actions["back_left"]])
+    assert not split.bad_decision(7, split.actions[actions["up_left"]])
