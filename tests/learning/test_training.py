@@ -89,8 +89,9 @@ def test_every_builtin_protocol_loads_and_trains(name, tmp_path):
     small = protocol.scaled(epochs=1, steps=10)
     # Refinement kept, on a smaller scale: every rollout on a generated map draws a fresh map.
     refine = small.refine
+    polish = dataclasses.replace(refine.polish, rounds=min(refine.polish.rounds, 1), starts=min(refine.polish.starts, 2))
     small = dataclasses.replace(small, refine=dataclasses.replace(refine, restarts=min(refine.restarts, 2), rounds=min(refine.rounds, 1),
-                                                                  starts=min(refine.starts, 2)))  # fmt: skip
+                                                                  starts=min(refine.starts, 2), polish=polish))  # fmt: skip
     metrics = train(small, seed=0, out_dir=tmp_path, progress=False)
     assert len(metrics) >= len(protocol.stages)
 
