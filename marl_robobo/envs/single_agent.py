@@ -29,7 +29,7 @@ from marl_robobo.sim.reality import load_reality
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.robot import wheel_speed
 from marl_robobo.sim.scenario import Scenario
-from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
+from marl_robobo.tasks.actions import MOVE_ACTIONS, turn_of, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
 from marl_robobo.tasks.perception import BlobStates
 from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
@@ -145,6 +145,7 @@ class RoboboTaskEnv(gym.Env):
         self.world.set_wheels(0, *wheel_commands(act, self.np_random))
         events = self.world.step()
         self._steps += 1
+        self._memory["turn"] = turn_of(act)  # for the states that remember the last turn
         x, y, _ = self.world.poses[0]
         forward = (x - x0) * math.cos(heading) + (y - y0) * math.sin(heading)
         readings, blob, state = self._sense()
@@ -229,9 +230,11 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     wins, then the side with the stronger reading (both sides at once count as front), then
     both back sensors, back-left, back-right. With ``ir_priority="stronger"`` the back states
     win instead whenever a back sensor reads higher than every front one.
-    ``side_memory`` adds two free-space states (7 and 8) and ``split_back`` one at the end: with
+    ``side_memory`` adds two free-space states (7 and 8) and ``split_back`` one after them: with
     both back sensors lit, state 5 (``object_back_both_left_nearer``) when the left one reads
-    at least as high, the last (``object_back_both_right_nearer``) when the right one is higher.
+    at least as high, ``object_back_both_right_nearer`` when the right one is higher; then
+    ``turn_memory`` two for each state with an obstacle behind (``<state>_turning_left``,
+    ``_turning_right``).
 
     ``features``: ``Box(0, max_reading, (8,), float32)``, the eight IR readings in the order
     BackL, BackR, FrontL, FrontR, FrontC, FrontRR, BackC, FrontLL. ``normalized``: the same
@@ -276,6 +279,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     obstacle that left the side sensors is remembered, adding two states; 0, the paper's 7
     states), ``split_back`` (the state with both back sensors told apart by the nearer side,
     one state more: see :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off),
+    ``turn_memory`` (the states with an obstacle behind told apart by the way the last action
+    turned the robot, two more for each: see the same; off),
     ``mask_reverse_behind`` (no reversing action in the states with an obstacle behind,
     for the policies read from a table and the refinement's climbs: see
     :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off), ``render_mode`` (``"rgb_array"``),
@@ -303,13 +308,14 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         reverse_speed: int = 60,
         side_memory: int = 0,
         split_back: bool = False,
+        turn_memory: bool = False,
         mask_reverse_behind: bool = False,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        for name, value in (("split_back", split_back), ("mask_reverse_behind", mask_reverse_behind)):
+        for name, value in (("split_back", split_back), ("turn_memory", turn_memory), ("mask_reverse_behind", mask_reverse_behind)):
             if not isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {value!r}")
         if isinstance(side_memory, bool) or not isinstance(side_memory, int) or not 0 <= side_memory <= 50:
@@ -322,6 +328,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
             coverage_reward=coverage_reward,
             side_memory=side_memory,
             split_back=bool(split_back),
+            turn_memory=bool(turn_memory),
             mask_reverse_behind=bool(mask_reverse_behind),
             actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),
         )

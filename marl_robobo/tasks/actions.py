@@ -45,6 +45,12 @@ def with_reverse_speed(actions: tuple[Action, ...], speed: int) -> tuple[Action,
     return tuple(Action(a.name, -speed, -speed, a.spin) if a.name == "backwards" else a for a in actions)
 
 
+def turn_of(action: Action) -> int:
+    """Which way ``action`` turns the heading: +1 counter-clockwise (the front swings left), -1
+    clockwise, 0 straight. Backing on an arc turns too: ``back_left`` clockwise."""
+    return (action.right > action.left) - (action.right < action.left)
+
+
 def wheel_commands(action: Action, rng: np.random.Generator, turn_speed: int = 40) -> tuple[int, int]:
     """The wheel commands of one step of ``action``; a spin action draws its coin from ``rng``."""
     if action.spin and rng.random() < 0.5:

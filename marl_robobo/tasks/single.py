@@ -50,8 +50,11 @@ _MEMORY_BAD_DECISIONS = {(7, "up_left"), (7, "back_right"), (8, "up_right"), (8,
 
 #: With ``split_back``: "object_back_left_and_right" told apart by the back side that reads
 #: higher, the left (ties too) or the right. The first keeps the state's index (5), the second
-#: comes last.
+#: comes after the paper's states and side memory's.
 OA_SPLIT_BACK_STATES: tuple[str, str] = ("object_back_both_left_nearer", "object_back_both_right_nearer")
+#: With ``turn_memory``: each state with an obstacle behind, told apart by the way the robot's
+#: last action turned it (``_turning_left``: counter-clockwise, ``_turning_right``).
+OA_TURNS: tuple[str, str] = ("turning_left", "turning_right")
 
 FORAGING_STATES: tuple[str, ...] = target_states("target")
 FORAGING_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 10, 10, -10, -10, -10, -1, -1, -5)
@@ -92,11 +95,19 @@ class ObstacleAvoidance:
 
     ``split_back`` (off by default) tells "object_back_left_and_right" apart by the back side
     that reads higher: ``object_back_both_left_nearer`` (state 5, ties too) and
-    ``object_back_both_right_nearer`` (the last state). The paper's state does not say which side
+    ``object_back_both_right_nearer`` (after the paper's states and side memory's). The paper's state does not say which side
     the obstacle behind lies on, and a table that turns one way there drives into a wall on
     that side again and again: with a wall on the right, reversing to the right away from it
     until both back sensors see it, then forwards to the right, into it. Reversing towards the
     nearer side is a bad decision there, as in "object back left" and "right".
+
+    ``turn_memory`` (off by default) tells every state with an obstacle behind apart by the way
+    the robot's last action turned it: ``<state>_turning_left`` (counter-clockwise: ``up_left``
+    or ``back_right``), ``<state>_turning_right`` (``up_right`` or ``back_left``), and the
+    state itself after a straight move, two more states for each, after all the others. A
+    reactive table is caught between an obstacle ahead and one behind when it reverses away
+    from the first on an arc, then drives forwards on the arc that turns it back (the heading
+    swings one way and back again); told that it is turning, it can keep turning out.
 
     ``mask_reverse_behind`` (off by default) masks every reversing action (both wheels
     backwards or still) in the states that name an obstacle behind (:attr:`action_mask`): with
@@ -113,6 +124,7 @@ class ObstacleAvoidance:
     coverage_reward: float = 0.0
     side_memory: int = 0
     split_back: bool = False
+    turn_memory: bool = False
     mask_reverse_behind: bool = False
     name: str = "obstacle_avoidance"
     states: tuple[str, ...] = OA_STATES
@@ -121,17 +133,37 @@ class ObstacleAvoidance:
     needs_camera: bool = False
 
     def __post_init__(self):
-        if self.states == OA_STATES and (self.side_memory or self.split_back):
-            states, rewards = oa_task_states(self.side_memory, self.split_back)
+        if self.states == OA_STATES and (self.side_memory or self.split_back or self.turn_memory):
+            states, rewards = oa_task_states(self.side_memory, self.split_back, self.turn_memory)
             object.__setattr__(self, "states", states)
             object.__setattr__(self, "state_rewards", rewards)
 
+    @cached_property
+    def _turning(self) -> dict[tuple[int, int], int]:
+        """(state, turn of the last action) to the state with turn memory, for the turning ones."""
+        index = {name: i for i, name in enumerate(self.states)}
+        return {(i, turn): index[f"{name}_{OA_TURNS[0 if turn > 0 else 1]}"]
+                for i, name in enumerate(self.states) if f"{name}_{OA_TURNS[0]}" in index for turn in (1, -1)}  # fmt: skip
+
+    @cached_property
+    def _base_state(self) -> dict[int, int]:
+        """Each turning state's plain state (the state itself for the others)."""
+        base = {i: i for i in range(len(self.states))}
+        base.update({turning: state for (state, _), turning in self._turning.items()})
+        return base
+
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
+        """The state of eight readings; ``memory`` keeps what the options remember between
+        steps (``"turn"``: the last action's :func:`~marl_robobo.tasks.actions.turn_of`, set by
+        whoever steps the robot: the environment and the robot controller)."""
         obstacle = self.ir.classify(readings)
         state = self._remembered(obstacle, memory) if self.side_memory else _OA_STATE_OF[obstacle]
         if self.split_back and obstacle == Obstacle.BACK_BOTH:
             g = self.ir.strongest_by_group(readings)
-            return len(self.states) - 1 if g["back_right"] > g["back_left"] else state
+            if g["back_right"] > g["back_left"]:
+                state = self.states.index(OA_SPLIT_BACK_STATES[1])
+        if self.turn_memory and obstacle >= Obstacle.BACK_LEFT:
+            return self._turning.get((state, memory.get("turn", 0)), state)
         return state
 
     def _remembered(self, obstacle: Obstacle, memory: dict) -> int:
@@ -168,20 +200,26 @@ class ObstacleAvoidance:
         return terms
 
     def bad_decision(self, state: int, action: Action) -> bool:
-        if self.split_back and state in (5, len(self.states) - 1):
+        state = self._base_state[state]
+        if self.split_back and self.states[state] in OA_SPLIT_BACK_STATES:
             return action.name == ("back_left" if state == 5 else "back_right")
         return (state, action.name) in _BAD_DECISIONS or (state, action.name) in _MEMORY_BAD_DECISIONS
 
 
-def oa_task_states(side_memory: int, split_back: bool = False) -> tuple[tuple[str, ...], tuple[float, ...]]:
+def oa_task_states(side_memory: int, split_back: bool = False, turn_memory: bool = False) -> tuple[tuple[str, ...], tuple[float, ...]]:
     """The obstacle-avoidance state labels and rewards: the paper's 7, two more with side
-    memory, and with ``split_back`` state 5 relabelled and one more at the end."""
+    memory, with ``split_back`` state 5 relabelled and one more, and with ``turn_memory`` two
+    turning states for each state with an obstacle behind, in that order."""
     states, rewards = list(OA_STATES), list(OA_REWARDS)
     if side_memory:
         states, rewards = [*states, *OA_MEMORY_STATES], [*rewards, 1.0, 1.0]
     if split_back:
         states[5] = OA_SPLIT_BACK_STATES[0]
         states, rewards = [*states, OA_SPLIT_BACK_STATES[1]], [*rewards, rewards[5]]
+    if turn_memory:
+        behind = [(name, reward) for name, reward in zip(states, rewards) if name.startswith("object_back")]
+        states += [f"{name}_{turn}" for name, _ in behind for turn in OA_TURNS]
+        rewards += [reward for _, reward in behind for _ in OA_TURNS]
     return tuple(states), tuple(rewards)
 
 

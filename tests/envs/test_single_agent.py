@@ -188,6 +188,24 @@ def test_split_back_adds_a_state_the_robot_meets_reversing_into_a_wall():
         ObstacleAvoidanceEnv(split_back="yes")
 
 
+def test_turn_memory_reads_the_turn_of_the_action_just_taken():
+    check_env(ObstacleAvoidanceEnv(turn_memory=True), skip_render_check=True)
+    env = ObstacleAvoidanceEnv("oa_walls", turn_memory=True)
+    names = [a.name for a in env.task.actions]
+    for action, suffix in (("back_left", "_turning_right"), ("back_right", "_turning_left"), ("backwards", "")):
+        met = []
+        for seed in range(20):  # reverse from random poses until a wall is behind (an arc may circle in the open)
+            env.reset(seed=seed)
+            for _ in range(100):
+                name = env.task.states[env.step(names.index(action))[0]]
+                if name.startswith("object_back"):
+                    met.append(name)
+                    break
+        assert met and all(name.endswith(suffix) and name.count("turning") == bool(suffix) for name in met)
+    with pytest.raises(ValueError, match="turn_memory must be true or false"):
+        ObstacleAvoidanceEnv(turn_memory=1)
+
+
 def test_a_tables_policy_keeps_to_the_mask_greedy_and_dithering():
     from marl_robobo.experiments.policies import TablePolicy
     from marl_robobo.learning import QTable

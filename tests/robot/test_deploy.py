@@ -14,12 +14,13 @@ import time
 import numpy as np
 import pytest
 
-from marl_robobo.envs import ForagingEnv
+from marl_robobo.envs import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable
 from marl_robobo.robot.controller import TableController
 from marl_robobo.robot.deploy import Deployment, Limits, StaleData
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
+from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.tasks.single import OA_STATES
 
 robobopy = pytest.importorskip("robobopy.Robobo")
@@ -82,6 +83,23 @@ def test_a_controller_keeps_to_the_tables_action_mask(tmp_path):
     assert TableController(table).decide(readings).action in ("forwards", "up_left", "up_right")  # allowed, tied
     dithering = TableController(table, seed=1, epsilon=1.0)
     assert {dithering.decide(readings).action for _ in range(300)} == {"forwards", "up_left", "up_right"}
+
+
+def test_a_turn_memory_table_on_the_robot_remembers_its_last_turn_as_the_environment_does():
+    env = ObstacleAvoidanceEnv(turn_memory=True)
+    actions = [a.name for a in env.task.actions]
+    values = np.zeros((len(env.task.states), len(actions)))
+    values[env.task.states.index("object_front"), actions.index("back_left")] = 1.0
+    values[env.task.states.index("object_back_left_turning_right"), actions.index("up_right")] = 1.0  # keep turning
+    values[env.task.states.index("object_back_left"), actions.index("up_left")] = 1.0
+    controller = TableController(QTable("obstacle_avoidance", env.task.states, actions, values, metadata={"env": {"turn_memory": True}}))
+    ahead, behind = np.zeros(8), np.zeros(8)
+    ahead[IR_NAMES.index("FrontC")], behind[IR_NAMES.index("BackL")] = 1000.0, 1000.0
+    assert controller.decide(behind).state_name == "object_back_left"  # nothing done yet
+    assert controller.decide(ahead).action == "back_left"
+    decision = controller.decide(behind)  # reversed on the arc that turns the robot right
+    assert (decision.state_name, decision.action) == ("object_back_left_turning_right", "up_right")
+    assert controller.decide(behind).state_name == "object_back_left_turning_right"  # still turning right
 
 
 def test_a_searching_foraging_table_drives_on_when_nothing_has_been_seen_for_long(tmp_path):

@@ -250,3 +250,28 @@ def test_split_back_adds_one_state_after_the_others_and_masks_reversing_there():
     assert split.bad_decision(5, split.actions[actions["back_left"]]) and not split.bad_decision(5, split.actions[actions["back_right"]])
     assert split.bad_decision(7, split.actions[actions["back_right"]]) and not split.bad_decision(7, split.actions[actions["back_left"]])
     assert not split.bad_decision(7, split.actions[actions["up_left"]])
+
+
+def test_turn_memory_tells_the_states_behind_apart_by_the_last_turn():
+    import numpy as np
+
+    from marl_robobo.sim.geometry import IR_NAMES
+    from marl_robobo.tasks.actions import MOVE_ACTIONS, turn_of
+
+    task = ObstacleAvoidance(ir=IRStates(threshold=8.0), turn_memory=True)
+    assert len(task.states) == 13 and task.state_rewards == (*OA_REWARDS, *[-1] * 6)
+    behind, ahead = np.zeros(8), np.zeros(8)
+    behind[IR_NAMES.index("BackL")] = 50.0
+    ahead[IR_NAMES.index("FrontC")] = 50.0
+    turns = {a.name: turn_of(a) for a in MOVE_ACTIONS}
+    assert turns == {"forwards": 0, "up_left": 1, "up_right": -1, "back_left": -1, "back_right": 1, "backwards": 0}
+    seen = {name: task.states[task.state(behind, None, {"turn": turn})] for name, turn in turns.items()}
+    assert seen == {"forwards": "object_back_left", "backwards": "object_back_left",
+                    "up_left": "object_back_left_turning_left", "back_right": "object_back_left_turning_left",
+                    "up_right": "object_back_left_turning_right", "back_left": "object_back_left_turning_right"}  # fmt: skip
+    assert task.states[task.state(behind, None, {})] == "object_back_left"  # nothing done yet
+    assert task.states[task.state(ahead, None, {"turn": 1})] == "object_front"  # only the states behind
+    # a turning state keeps its plain state's bad decision: reversing towards the obstacle
+    back_left = next(a for a in MOVE_ACTIONS if a.name == "back_left")
+    assert task.bad_decision(task.states.index("object_back_left_turning_right"), back_left)
+    assert not task.bad_decision(task.states.index("object_back_right_turning_right"), back_left)
