@@ -95,9 +95,9 @@ class ObstacleAvoidance:
 
     ``split_back`` (off by default) tells "object_back_left_and_right" apart by the back side
     that reads higher: ``object_back_both_left_nearer`` (state 5, ties too) and
-    ``object_back_both_right_nearer`` (after the paper's states and side memory's). The paper's state does not say which side
-    the obstacle behind lies on, and a table that turns one way there drives into a wall on
-    that side again and again: with a wall on the right, reversing to the right away from it
+    ``object_back_both_right_nearer`` (after the paper's states and side memory's). The
+    paper's state does not say which side the obstacle behind lies on, and a table that turns
+    one way there drives into a wall on that side again and again: with a wall on the right, reversing to the right away from it
     until both back sensors see it, then forwards to the right, into it. Reversing towards the
     nearer side is a bad decision there, as in "object back left" and "right".
 
