@@ -97,9 +97,10 @@ class ObstacleAvoidance:
     that reads higher: ``object_back_both_left_nearer`` (state 5, ties too) and
     ``object_back_both_right_nearer`` (after the paper's states and side memory's). The
     paper's state does not say which side the obstacle behind lies on, and a table that turns
-    one way there drives into a wall on that side again and again: with a wall on the right, reversing to the right away from it
-    until both back sensors see it, then forwards to the right, into it. Reversing towards the
-    nearer side is a bad decision there, as in "object back left" and "right".
+    one way there drives into a wall on that side again and again: with a wall on the right,
+    reversing to the right away from it until both back sensors see it, then forwards to the
+    right, into it. Reversing towards the nearer side is a bad decision there, as in "object
+    back left" and "right".
 
     ``turn_memory`` (off by default) tells every state with an obstacle behind apart by the way
     the robot's last action turned it: ``<state>_turning_left`` (counter-clockwise: ``up_left``
