@@ -147,6 +147,11 @@ class ObstacleAvoidance:
                 for i, name in enumerate(self.states) if f"{name}_{OA_TURNS[0]}" in index for turn in (1, -1)}  # fmt: skip
 
     @cached_property
+    def _right_nearer(self) -> int:
+        """The index of ``split_back``'s ``object_back_both_right_nearer``."""
+        return self.states.index(OA_SPLIT_BACK_STATES[1])
+
+    @cached_property
     def _base_state(self) -> dict[int, int]:
         """Each turning state's plain state (the state itself for the others)."""
         base = {i: i for i in range(len(self.states))}
@@ -162,7 +167,7 @@ class ObstacleAvoidance:
         if self.split_back and obstacle == Obstacle.BACK_BOTH:
             g = self.ir.strongest_by_group(readings)
             if g["back_right"] > g["back_left"]:
-                state = self.states.index(OA_SPLIT_BACK_STATES[1])
+                state = self._right_nearer
         if self.turn_memory and obstacle >= Obstacle.BACK_LEFT:
             return self._turning.get((state, memory.get("turn", 0)), state)
         return state
