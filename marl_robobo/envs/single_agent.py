@@ -262,7 +262,7 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     step: ``crash`` (a contact with a wall or obstacle began), ``contact``, ``ir_near_max`` (a
     reading near the maximum: the paper's crash), ``bad_decision`` (turning towards the side of
     an obstacle), ``new_cells`` (free 10 cm cells visited for the first time this episode),
-    ``food_eaten`` and ``food_left``; with ``mask_reverse_behind``, ``action_mask`` too (1 for
+    ``food_eaten`` and ``food_left``; with a mask (``mask_reverse_behind``, ``keep_turning``, ``mask_bad_decisions``), ``action_mask`` too (1 for
     each action the state allows, 0 for a masked one). The readable extras (the state's name, the blob, the
     reward terms by name, the randomization's draws) are in ``describe()``.
 
@@ -283,7 +283,10 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
     turned the robot, two more for each: see the same; off),
     ``mask_reverse_behind`` (no reversing action in the states with an obstacle behind,
     for the policies read from a table and the refinement's climbs: see
-    :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off), ``render_mode`` (``"rgb_array"``),
+    :class:`~marl_robobo.tasks.single.ObstacleAvoidance`; off), ``keep_turning`` (with
+    ``turn_memory``: in a turning state, only the actions that turn the same way again; off),
+    ``mask_bad_decisions`` (no action that turns towards the side of an obstacle; off),
+    ``render_mode`` (``"rgb_array"``),
     ``reality`` (a reality profile: a name in ``scenarios/reality/``, a path or a
     :class:`~marl_robobo.sim.reality.RealityProfile`; nominal by default) and ``reality_ranges``
     (domain randomization, ``{section: {field: [low, high]}}``: one draw per episode from the
@@ -310,12 +313,16 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
         split_back: bool = False,
         turn_memory: bool = False,
         mask_reverse_behind: bool = False,
+        keep_turning: bool = False,
+        mask_bad_decisions: bool = False,
         render_mode: str | None = None,
         reality=None,
         **kwargs,
     ):
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        for name, value in (("split_back", split_back), ("turn_memory", turn_memory), ("mask_reverse_behind", mask_reverse_behind)):
+        flags = {"split_back": split_back, "turn_memory": turn_memory, "mask_reverse_behind": mask_reverse_behind,
+                 "keep_turning": keep_turning, "mask_bad_decisions": mask_bad_decisions}  # fmt: skip
+        for name, value in flags.items():
             if not isinstance(value, (bool, np.bool_)):
                 raise ValueError(f"{name} must be true or false, got {value!r}")
         if isinstance(side_memory, bool) or not isinstance(side_memory, int) or not 0 <= side_memory <= 50:
@@ -330,6 +337,8 @@ class ObstacleAvoidanceEnv(RoboboTaskEnv):
             split_back=bool(split_back),
             turn_memory=bool(turn_memory),
             mask_reverse_behind=bool(mask_reverse_behind),
+            keep_turning=bool(keep_turning),
+            mask_bad_decisions=bool(mask_bad_decisions),
             actions=with_reverse_speed(MOVE_ACTIONS, int(reverse_speed)),
         )
         super().__init__(task, sc, observation, max_steps, render_mode, reality=reality, **kwargs)

@@ -39,7 +39,7 @@ as ``evaluate --epsilon`` and ``deploy --epsilon`` run it. The refined table's r
 state holds the six scores of the last time that state was compared, so its greedy policy is
 the refined one and a real-robot script reads it as any Q-table. (A state the rollouts never
 reach scores the same for all six; it keeps its action, a float step above the others.)
-Under a task's action mask (obstacle avoidance's ``mask_reverse_behind``), each restart's
+Under a task's action mask (obstacle avoidance's ``mask_reverse_behind``, ``keep_turning``, ``mask_bad_decisions``), each restart's
 greedy policy is read among the allowed actions, the climbs compare only those, and the
 masked actions' values lie below the allowed ones in the refined table.
 """

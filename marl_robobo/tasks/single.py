@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from marl_robobo.sim.vision import Blob
-from marl_robobo.tasks.actions import MOVE_ACTIONS, Action
+from marl_robobo.tasks.actions import MOVE_ACTIONS, Action, turn_of
 from marl_robobo.tasks.perception import BlobStates, IRStates, Obstacle, target_state, target_states
 
 OA_STATES: tuple[str, ...] = (
@@ -117,6 +117,15 @@ class ObstacleAvoidance:
     evaluation's and the robot controller's, greedy or dithering), and the refinement's climbs
     compare only the allowed actions and save a table whose masked values lie below the
     allowed ones. Q-learning itself still tries and values every action.
+
+    ``keep_turning`` (off by default; it needs ``turn_memory``) masks, in each turning state,
+    every action but those that turn the robot the same way again (in
+    ``<state>_turning_left``, ``up_left`` and ``back_right``; with ``mask_reverse_behind``
+    too, the forward arc alone): a robot that has just turned away from an obstacle and now
+    senses one behind turns on out, where driving straight or turning back takes it into the
+    obstacle it turned from. ``mask_bad_decisions`` (off by default) masks the paper's bad
+    decisions (:meth:`bad_decision`: turning towards the side of an obstacle) in every
+    state. Both mask as ``mask_reverse_behind`` does.
     """
 
     ir: IRStates = IRStates()
@@ -127,6 +136,8 @@ class ObstacleAvoidance:
     split_back: bool = False
     turn_memory: bool = False
     mask_reverse_behind: bool = False
+    keep_turning: bool = False
+    mask_bad_decisions: bool = False
     name: str = "obstacle_avoidance"
     states: tuple[str, ...] = OA_STATES
     actions: tuple[Action, ...] = MOVE_ACTIONS
@@ -134,6 +145,8 @@ class ObstacleAvoidance:
     needs_camera: bool = False
 
     def __post_init__(self):
+        if self.keep_turning and not self.turn_memory:
+            raise ValueError("keep_turning masks actions in turn_memory's turning states: it needs turn_memory = true")
         if self.states == OA_STATES and (self.side_memory or self.split_back or self.turn_memory):
             states, rewards = oa_task_states(self.side_memory, self.split_back, self.turn_memory)
             object.__setattr__(self, "states", states)
@@ -188,11 +201,20 @@ class ObstacleAvoidance:
     @cached_property
     def action_mask(self) -> np.ndarray | None:
         """States x actions, True where an action may be taken; None when nothing is masked."""
-        if not self.mask_reverse_behind:
+        if not (self.mask_reverse_behind or self.keep_turning or self.mask_bad_decisions):
             return None
-        behind = np.array([s.startswith("object_back") for s in self.states])
-        reversing = np.array([a.left <= 0 and a.right <= 0 and (a.left < 0 or a.right < 0) for a in self.actions])
-        return ~(behind[:, None] & reversing[None, :])
+        allowed = np.ones((len(self.states), len(self.actions)), dtype=bool)
+        if self.mask_reverse_behind:
+            behind = np.array([s.startswith("object_back") for s in self.states])
+            reversing = np.array([a.left <= 0 and a.right <= 0 and (a.left < 0 or a.right < 0) for a in self.actions])
+            allowed &= ~(behind[:, None] & reversing[None, :])
+        if self.keep_turning:
+            turns = np.array([turn_of(a) for a in self.actions])
+            for (_, turn), state in self._turning.items():
+                allowed[state] &= turns == turn
+        if self.mask_bad_decisions:
+            allowed &= ~np.array([[self.bad_decision(s, a) for a in self.actions] for s in range(len(self.states))])
+        return allowed
 
     def reward_terms(self, state: int, step: StepFacts) -> dict[str, float]:
         terms = {"state": float(self.state_rewards[state])}

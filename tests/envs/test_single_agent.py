@@ -206,6 +206,50 @@ def test_turn_memory_reads_the_turn_of_the_action_just_taken():
         ObstacleAvoidanceEnv(turn_memory=1)
 
 
+def test_keep_turning_leaves_a_turning_robot_only_the_actions_that_turn_it_the_same_way():
+    check_env(ObstacleAvoidanceEnv(turn_memory=True, keep_turning=True), skip_render_check=True)
+    env = ObstacleAvoidanceEnv("oa_walls", turn_memory=True, keep_turning=True)
+    names = [a.name for a in env.task.actions]
+    for action, allowed in (("back_right", {"up_left", "back_right"}), ("back_left", {"up_right", "back_left"}), ("backwards", set(names))):
+        masks = []
+        for seed in range(20):  # reverse from random poses until a wall is behind
+            env.reset(seed=seed)
+            for _ in range(100):
+                _, _, _, _, info = env.step(names.index(action))
+                if env.task.states[info["state"]].startswith("object_back"):
+                    masks.append(info["action_mask"].tolist())
+                    break
+        assert masks and all(mask == [int(name in allowed) for name in names] for mask in masks)
+    assert env.reset(seed=0)[1]["action_mask"].tolist() == [1] * 6  # nothing sensed: every action
+    both = ObstacleAvoidanceEnv(turn_memory=True, keep_turning=True, mask_reverse_behind=True).task
+    turning = [s for s, name in enumerate(both.states) if "turning" in name]
+    assert all(both.action_mask[s].sum() == 1 and both.actions[both.action_mask[s].argmax()].name.startswith("up_") for s in turning)
+    with pytest.raises(ValueError, match="needs turn_memory"):
+        ObstacleAvoidanceEnv(keep_turning=True)
+    with pytest.raises(ValueError, match="keep_turning must be true or false"):
+        ObstacleAvoidanceEnv(turn_memory=True, keep_turning="yes")
+
+
+def test_mask_bad_decisions_masks_turning_towards_a_sensed_obstacle_and_nothing_else():
+    env = ObstacleAvoidanceEnv("oa_walls", mask_bad_decisions=True)
+    check_env(env, skip_render_check=True)
+    task, names = env.task, [a.name for a in env.task.actions]
+    masked = {(task.states[s], names[a]) for s, a in zip(*np.nonzero(~task.action_mask))}
+    assert masked == {(state, action) for state in task.states for action in names if task.bad_decision(task.states.index(state), task.actions[names.index(action)])}
+    assert ("object_right", "back_left") in masked and ("object_left", "up_left") in masked and not any(s == "object_front" for s, _ in masked)
+    bad = {}
+    for mask in (False, True):  # a random walk makes bad decisions, and none when it keeps to the mask
+        walk, rng = ObstacleAvoidanceEnv("oa_obstacles", mask_bad_decisions=mask, max_steps=300), np.random.default_rng(0)
+        _, info = walk.reset(seed=0)
+        bad[mask] = 0
+        for _ in range(300):
+            _, _, _, _, info = walk.step(rng.choice(np.flatnonzero(info["action_mask"])) if mask else rng.integers(6))
+            bad[mask] += info["bad_decision"]
+    assert bad[False] > 0 and bad[True] == 0
+    with pytest.raises(ValueError, match="mask_bad_decisions must be true or false"):
+        ObstacleAvoidanceEnv(mask_bad_decisions=1)
+
+
 def test_a_tables_policy_keeps_to_the_mask_greedy_and_dithering():
     from marl_robobo.experiments.policies import TablePolicy
     from marl_robobo.learning import QTable
