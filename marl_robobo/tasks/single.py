@@ -125,7 +125,8 @@ class ObstacleAvoidance:
     senses one behind turns on out, where driving straight or turning back takes it into the
     obstacle it turned from. ``mask_bad_decisions`` (off by default) masks the paper's bad
     decisions (:meth:`bad_decision`: turning towards the side of an obstacle) in every
-    state. Both mask as ``mask_reverse_behind`` does.
+    state; a policy that keeps to it makes none, so an evaluation's ``bad_decision`` count is
+    0 by construction then. Both mask as ``mask_reverse_behind`` does.
     """
 
     ir: IRStates = IRStates()
