@@ -188,19 +188,25 @@ def test_split_back_adds_a_state_the_robot_meets_reversing_into_a_wall():
         ObstacleAvoidanceEnv(split_back="yes")
 
 
+def _first_infos_behind(env, action: str, starts: int = 20) -> list[dict]:
+    """The info of the first step with an obstacle behind, from each of ``starts`` random poses
+    whose robot meets one within 100 steps of ``action`` (an arc may circle in the open)."""
+    infos = []
+    for seed in range(starts):
+        env.reset(seed=seed)
+        for _ in range(100):
+            info = env.step([a.name for a in env.task.actions].index(action))[4]
+            if env.task.states[info["state"]].startswith("object_back"):
+                infos.append(info)
+                break
+    return infos
+
+
 def test_turn_memory_reads_the_turn_of_the_action_just_taken():
     check_env(ObstacleAvoidanceEnv(turn_memory=True), skip_render_check=True)
     env = ObstacleAvoidanceEnv("oa_walls", turn_memory=True)
-    names = [a.name for a in env.task.actions]
     for action, suffix in (("back_left", "_turning_right"), ("back_right", "_turning_left"), ("backwards", "")):
-        met = []
-        for seed in range(20):  # reverse from random poses until a wall is behind (an arc may circle in the open)
-            env.reset(seed=seed)
-            for _ in range(100):
-                name = env.task.states[env.step(names.index(action))[0]]
-                if name.startswith("object_back"):
-                    met.append(name)
-                    break
+        met = [env.task.states[info["state"]] for info in _first_infos_behind(env, action)]
         assert met and all(name.endswith(suffix) and name.count("turning") == bool(suffix) for name in met)
     with pytest.raises(ValueError, match="turn_memory must be true or false"):
         ObstacleAvoidanceEnv(turn_memory=1)
@@ -211,14 +217,7 @@ def test_keep_turning_leaves_a_turning_robot_only_the_actions_that_turn_it_the_s
     env = ObstacleAvoidanceEnv("oa_walls", turn_memory=True, keep_turning=True)
     names = [a.name for a in env.task.actions]
     for action, allowed in (("back_right", {"up_left", "back_right"}), ("back_left", {"up_right", "back_left"}), ("backwards", set(names))):
-        masks = []
-        for seed in range(20):  # reverse from random poses until a wall is behind
-            env.reset(seed=seed)
-            for _ in range(100):
-                _, _, _, _, info = env.step(names.index(action))
-                if env.task.states[info["state"]].startswith("object_back"):
-                    masks.append(info["action_mask"].tolist())
-                    break
+        masks = [info["action_mask"].tolist() for info in _first_infos_behind(env, action)]
         assert masks and all(mask == [int(name in allowed) for name in names] for mask in masks)
     assert env.reset(seed=0)[1]["action_mask"].tolist() == [1] * 6  # nothing sensed: every action
     both = ObstacleAvoidanceEnv(turn_memory=True, keep_turning=True, mask_reverse_behind=True).task
