@@ -191,11 +191,11 @@ def test_split_back_adds_a_state_the_robot_meets_reversing_into_a_wall():
 def _first_infos_behind(env, action: str, starts: int = 20) -> list[dict]:
     """The info of the first step with an obstacle behind, from each of ``starts`` random poses
     whose robot meets one within 100 steps of ``action`` (an arc may circle in the open)."""
-    infos = []
+    infos, index = [], [a.name for a in env.task.actions].index(action)
     for seed in range(starts):
         env.reset(seed=seed)
         for _ in range(100):
-            info = env.step([a.name for a in env.task.actions].index(action))[4]
+            info = env.step(index)[4]
             if env.task.states[info["state"]].startswith("object_back"):
                 infos.append(info)
                 break
