@@ -25,6 +25,15 @@ protocol's ``[refine]`` table turns this on:
 4. with ``[refine.polish]`` rounds (:class:`PolishSpec`), the kept policy climbs once more,
    scored on longer rollouts from start poses of its own.
 
+With ``mirror = true`` a climb moves a state and its mirror image together (``object_left``
+and ``object_right``, ``target_far_left`` and ``target_far_right``: see :func:`mirror_pairs`),
+the one taking an action and the other that action's mirror image (``up_left`` and
+``up_right``): the robot is left-right symmetric, and the climb looks among symmetric
+policies, each candidate judged on the visits to both states where climbing them apart judges
+each state's action on its own visits. A state that is its own mirror image (``object_front``,
+``nothing``) climbs alone; the current policy, which need not be symmetric, is kept unless a
+candidate scores more.
+
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
 how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`), for the
@@ -77,6 +86,7 @@ class RolloutSpec:
     scenarios: tuple[str, ...] = ()
     foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
     epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
+    mirror: bool = False  # a state and its mirror image climb together, to mirrored actions
 
 
 @dataclass(frozen=True)
@@ -217,12 +227,13 @@ class ChaseScorer(PolicyScorer):
 
 
 def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None,
-           state_file: Path | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
+           state_file: Path | None = None, mirror: bool = False) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
     """The restarts' greedy policies, improved by coordinate ascent from the best-scoring one
     down until one reaches ``target``, and the best of the improved ones (see the module's
     docstring); returns the refined table and one row per scored policy. With ``state_file``,
     every finished climb is saved there, and climbs found there are not made again (scores
-    are deterministic, so a resumed refinement ends where an uninterrupted one does)."""
+    are deterministic, so a resumed refinement ends where an uninterrupted one does). With
+    ``mirror``, the climbs move mirrored states together."""
     rows, restart_scores = [], []
     for k, table in enumerate(tables):
         restart_scores.append(scorer(_held(table.values, scorer.mask).argmax(axis=1)))
@@ -235,7 +246,7 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
             rows += climb["rows"]
             climbs[k] = (climb["score"], QTable.from_dict(climb["table"], str(state_file)))
         else:
-            climbed = _ascend(tables[k], k, scorer, rounds, rows)
+            climbed = _ascend(tables[k], k, scorer, rounds, rows, mirror=mirror)
             climbs[k] = (scorer(climbed.values.argmax(axis=1)), climbed)
             if state_file is not None:
                 done = [{"restart": j, "score": score, "table": table.to_dict(),
@@ -253,13 +264,14 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
     return refined, pd.DataFrame(rows)
 
 
-def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None) -> tuple[QTable, pd.DataFrame]:
+def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None, mirror: bool = False) -> tuple[QTable, pd.DataFrame]:
     """The refined ``table`` climbed again for ``rounds`` rounds on ``scorer``'s rollouts (see
-    :class:`PolishSpec`); returns it and one row per scored policy (phase ``"polish"``). Its
-    ``refined`` metadata gains ``polish``: the scores before and after, on these rollouts."""
+    :class:`PolishSpec`; with ``mirror``, mirrored states together); returns it and one row per
+    scored policy (phase ``"polish"``). Its ``refined`` metadata gains ``polish``: the scores
+    before and after, on these rollouts."""
     rows: list = []
     before = scorer(table.values.argmax(axis=1))
-    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar)
+    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar, mirror)
     polished.metadata["refined"] = {**table.metadata["refined"],
                                     "polish": {"score_before": before, "score": scorer(polished.values.argmax(axis=1))}}  # fmt: skip
     return polished, pd.DataFrame(rows)
@@ -272,30 +284,76 @@ def _held(values: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return values
 
 
-def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None) -> QTable:
+_MIRRORED = {"left": "right", "right": "left", "cw": "ccw", "ccw": "cw"}
+
+
+def mirror_label(label: str) -> str:
+    """A state's or an action's label in the mirror: left and right (cw and ccw) swapped; one
+    that names both sides (``object_back_left_and_right``) is its own mirror image."""
+    words = label.split("_")
+    if {"left", "right"} <= set(words):
+        return label
+    return "_".join(_MIRRORED.get(word, word) for word in words)
+
+
+def mirror_pairs(labels: tuple[str, ...]) -> list[int]:
+    """Each label's mirror image, by index (its own where it has none): ``object_left``'s is
+    ``object_right``, ``up_left``'s ``up_right``, ``object_front``'s itself. A ValueError
+    names a label whose mirror image is not among ``labels``."""
+    missing = [label for label in labels if mirror_label(label) not in labels]
+    if missing:
+        raise ValueError(f"no mirror image for {missing} among {list(labels)}: a mirrored climb needs each left with its right")
+    return [labels.index(mirror_label(label)) for label in labels]
+
+
+def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None,
+            mirror: bool = False) -> QTable:  # fmt: skip
     """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores
     (those of its allowed actions under the scorer's action mask, the masked ones held below
-    them; ``bar``, if given, moves on at every state)."""
+    them; ``bar``, if given, moves on at every state). With ``mirror``, a state and its mirror
+    image move together, to mirrored actions (see the module's docstring)."""
     values = _held(base.values, scorer.mask)  # the climb starts from the greedy policy among the allowed actions
     policy = values.argmax(axis=1)
     n_states, n_actions = values.shape
     allowed = scorer._allowed or [np.arange(n_actions)] * n_states
+    twin = mirror_pairs(base.states) if mirror else list(range(n_states))
+    flip = mirror_pairs(base.actions) if mirror else list(range(n_actions))
     for round_ in range(rounds):
         changed = False
         for s in range(n_states):
+            m = twin[s]
+            if m < s:  # climbed with its mirror image
+                continue
+            # a candidate sets s to a and its mirror image to a's; under a mask, both allowed
+            candidates = [a for a in allowed[s] if m == s or flip[a] in allowed[m]]
             scores = np.full(n_actions, -np.inf)
-            scores[allowed[s]] = [scorer(np.where(np.arange(n_states) == s, a, policy)) for a in allowed[s]]
-            keep = int(policy[s])
-            if scores.max() > scores[keep]:
-                policy[s], changed = int(scores.argmax()), True
-            values[s] = scores
-            hold_masked_below(values, scorer.mask, s)
-            if np.count_nonzero(scores == scores[policy[s]]) > 1:  # a tie keeps its action
-                values[s, policy[s]] = np.nextafter(scores[policy[s]], np.inf)
-            rows += [{"phase": phase, "restart": restart, "round": round_, "state": base.states[s], "action": base.actions[a],
-                      "score": float(scores[a])} for a in allowed[s]]  # fmt: skip
+            scores[candidates] = [scorer(_with(policy, s, a, m, flip)) for a in candidates]
+            current = scorer(policy)  # a pair's current policy need not be among the symmetric candidates
+            adopted = scores.max() > current
+            if adopted:
+                policy, changed = _with(policy, s, int(scores.argmax()), m, flip), True
+            rows_of = {s: scores} if m == s else {s: scores, m: scores[flip]}  # m's action b: s takes b's mirror image
+            for state, row in rows_of.items():
+                if not adopted:  # the kept policy's own score, at least every candidate's
+                    row[policy[state]] = current
+                values[state] = row
+                hold_masked_below(values, scorer.mask, state)
+                if np.count_nonzero(row == row[policy[state]]) > 1:  # a tie keeps its action
+                    values[state, policy[state]] = np.nextafter(row[policy[state]], np.inf)
+                rows += [{"phase": phase, "restart": restart, "round": round_, "state": base.states[state],
+                          "action": base.actions[a], "score": float(row[a])} for a in np.flatnonzero(np.isfinite(row))]  # fmt: skip
             if bar is not None:
-                bar.update()
+                bar.update(len(rows_of))
         if not changed:
             break
     return QTable(base.task, base.states, base.actions, values, dict(base.hyperparameters), dict(base.metadata))
+
+
+def _with(policy: np.ndarray, s: int, a: int, m: int, flip: list[int]) -> np.ndarray:
+    """``policy`` with state ``s`` taking action ``a``, and its mirror image ``m`` (another
+    state) a's mirror image."""
+    changed = policy.copy()
+    if m != s:
+        changed[m] = flip[a]
+    changed[s] = a
+    return changed

@@ -235,12 +235,12 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
     scorer = _scorer(protocol, spec, seed, 91)
     bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
                file=sys.stderr, leave=False)  # fmt: skip
-    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json")
+    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json", spec.mirror)
     bar.close()
     if spec.polish.rounds:  # not kept part-way: an interrupted polish climbs again on resuming
         bar = tqdm(total=spec.polish.rounds * len(table.states), desc=f"{protocol.name} seed {seed} polishing", unit="state",
                    disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
-        table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar)
+        table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar, spec.polish.mirror)
         bar.close()
         comparisons = pd.concat([comparisons, polished], ignore_index=True)
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0], agent))

@@ -11,7 +11,7 @@ from marl_robobo.analysis import load_runs
 from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.envs.predator_prey_v0 import parallel_env
-from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, polish, refine
+from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, mirror_label, mirror_pairs, polish, refine
 from marl_robobo.experiments.runs import load_tables
 from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
@@ -160,6 +160,43 @@ def test_polish_climbs_the_kept_policy_on_rollouts_of_its_own():
     assert polished.metadata["refined"]["from_restart"] == refined.metadata["refined"]["from_restart"]
 
 
+def test_mirror_images_swap_left_and_right_and_name_a_side_without_its_twin():
+    assert [OA_STATES[j] for j in mirror_pairs(OA_STATES)] == [
+        "object_front", "object_right", "object_left", "object_back_right", "object_back_left", "object_back_left_and_right", "nothing"]  # fmt: skip
+    assert [ACTIONS[j] for j in mirror_pairs(tuple(ACTIONS))] == ["forwards", "up_right", "up_left", "back_right", "back_left", "backwards"]
+    assert [mirror_label(a.name) for a in CHASE_ACTIONS][-2:] == ["turn_ccw_or_forwards", "turn_cw_or_forwards"]
+    with pytest.raises(ValueError, match="no mirror image for \\['object_left'\\]"):
+        mirror_pairs(("object_front", "object_left"))
+
+
+def symmetric(policy: list[str]) -> bool:
+    """Whether each state paired with its mirror image takes the mirror image of its action."""
+    return all(mirror_label(policy[s]) == policy[m] for s, m in enumerate(mirror_pairs(OA_STATES)) if s != m)
+
+
+@pytest.mark.parametrize("start", [REVERSING, ["back_left", "up_right", "forwards", "forwards", "back_left", "forwards", "backwards"]])
+def test_a_mirrored_climb_moves_a_state_with_its_mirror_image(start):
+    score = scorer()
+    refined, rows = refine([table_of(start)], score, rounds=1, mirror=True)
+    climbed = [refined.greedy_policy()[s] for s in OA_STATES]
+    assert climbed != start and refined.metadata["refined"]["score"] > score(indices(start))
+    # every pair moved together, to mirrored actions, or kept what it had
+    pairs = [(s, m) for s, m in enumerate(mirror_pairs(OA_STATES)) if s != m]
+    assert len(pairs) == 4
+    for s, m in pairs:
+        assert (climbed[s], climbed[m]) == (start[s], start[m]) or mirror_label(climbed[s]) == climbed[m]
+    assert symmetric(start) <= symmetric(climbed)
+    # a pair's six candidates are scored once for both states: 2 pairs and 3 lone states, six each
+    assert len(score.scores) <= 1 + 5 * len(ACTIONS)
+    # each row holds the scores of the policies compared, its greedy action the best (or tied)
+    round_rows = rows[rows.phase == "round"]
+    for state in OA_STATES:
+        by_action = round_rows[round_rows.state == state].set_index("action").score
+        assert len(by_action) == len(ACTIONS) and by_action[refined.greedy_policy()[state]] == by_action.max()
+    for row in refined.values:
+        assert np.count_nonzero(row == row.max()) == 1
+
+
 def test_a_polished_run_keeps_its_polish_in_the_table_and_refine_csv(tmp_path):
     protocol = tiny_refined()
     protocol = dataclasses.replace(protocol, refine=dataclasses.replace(
@@ -175,6 +212,29 @@ def test_a_polished_run_keeps_its_polish_in_the_table_and_refine_csv(tmp_path):
     for s, state in enumerate(table.states):
         scores = last[last.state == state].set_index("action").score
         assert scores[table.greedy_policy()[state]] == scores.max()
+
+
+def test_a_protocol_climbs_mirrored_in_its_refinement_and_its_polish(tmp_path):
+    protocol = tiny_refined()
+    polish_spec = dataclasses.replace(protocol.refine.polish, rounds=1, starts=1, mirror=True)
+    protocol = dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, mirror=True, polish=polish_spec))
+    train(protocol, seed=4, out_dir=tmp_path / "run", progress=False)
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["protocol"]["refine"]["mirror"] and config["protocol"]["refine"]["polish"]["mirror"]
+    rows = pd.read_csv(tmp_path / "run" / "refine.csv")
+    assert set(rows[rows.phase == "round"].state) == set(OA_STATES)
+    # in the polish, a state's score for an action is its mirror image's for the mirrored action (one
+    # policy scored for both), but where the policy kept its own actions, not a mirrored pair
+    kept = QTable.load(tmp_path / "run" / "q_table.json").greedy_policy()
+    score = {(r.state, r.action): r.score for r in rows[rows.phase == "polish"].itertuples()}
+    assert len(score) == len(OA_STATES) * len(ACTIONS)
+    compared = 0
+    for state, other in zip(OA_STATES, (OA_STATES[j] for j in mirror_pairs(OA_STATES))):
+        for a in ACTIONS:
+            if state != other and a != kept[state] and mirror_label(a) != kept[other]:
+                assert score[state, a] == score[other, mirror_label(a)]
+                compared += 1
+    assert compared >= 4 * 4
 
 
 def tiny_refined():
@@ -272,6 +332,7 @@ def test_a_refined_chase_keeps_the_predators_table_and_resumes_as_an_uninterrupt
     ('polish = { rounds = 1, foraging_measure = "steps_to_all_food" }', "refine.polish.foraging_measure"),
     ('polish = { rounds = -1 }', "refine.polish.rounds"),
     ('polish = { rounds = 1, epsilon = 1.5 }', "refine.polish.epsilon"),
+    ('mirror = "yes"', "refine.mirror"),
 ])  # fmt: skip
 def test_bad_refine_options_name_the_key(tmp_path, refine, key):
     path = tmp_path / "bad.toml"
