@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import sys
+import threading
 import traceback
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -48,6 +50,27 @@ def _enter(cwd: str | None) -> None:
     and the caller may have moved since. A remote worker without that folder stays where it is."""
     if cwd is not None and os.path.isdir(cwd):
         os.chdir(cwd)
+
+
+@contextlib.contextmanager
+def _stopping_workers_on_sigterm():
+    """A SIGTERM (from ``kill``, ``timeout`` or a batch scheduler) ends the call as Ctrl-C
+    does, the workers stopped with it: by default it would end this process alone, and the
+    local workers would go on with the jobs already handed to them, writing into run folders
+    no one watches. The process exits with status 143 (128 + SIGTERM), its runs resumable as
+    after any interruption."""
+    if threading.current_thread() is not threading.main_thread():  # only the main thread takes signals
+        yield
+        return
+
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextlib.contextmanager
@@ -100,7 +123,7 @@ def run_jobs(
     failed = 0
     call = _guarded if catch else _indexed
     in_process = backend == "local" and workers == 1
-    with tqdm(total=len(jobs), desc=desc, unit="run", disable=not progress, file=sys.stderr) as bar:
+    with tqdm(total=len(jobs), desc=desc, unit="run", disable=not progress, file=sys.stderr) as bar, _stopping_workers_on_sigterm():
         with contextlib.nullcontext() if in_process else _backend(backend, address, workers):
             if in_process:
                 outcomes = (call(function, i, args) for i, args in enumerate(jobs))

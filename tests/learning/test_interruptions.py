@@ -1,6 +1,7 @@
 """A run killed at any write resumes to the end an uninterrupted run reaches, bit for bit; a run
 folder has one writer at a time; ``--fresh`` starts from nothing."""
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -144,3 +145,41 @@ def test_resume_rewrites_files_a_kill_left_behind_the_checkpoint(tmp_path):
     resumed = train(protocol, seed=1, out_dir=tmp_path / "cut", progress=False)
     pd.testing.assert_frame_equal(whole, resumed)
     assert np.array_equal(load_tables(tmp_path / "cut")["agent"].values, load_tables(tmp_path / "whole")["agent"].values)
+
+
+def test_a_terminated_training_stops_its_workers_and_resumes(tmp_path):
+    """SIGTERM (``kill``, ``timeout``, a batch scheduler) ends a parallel training with its
+    workers, as Ctrl-C does; left alone they would go on with the seeds handed to them."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    command = [sys.executable, "-m", "marl_robobo", "train", "obstacle_avoidance", "--seeds", "3", "--workers", "2",
+               "--out", str(tmp_path), "--no-evaluate", "--epochs", "2", "--steps", "4000"]  # fmt: skip
+    main = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        # both workers are training once two seeds' locks name their writers
+        while sum(p.read_text().startswith("process") for p in tmp_path.glob("*/.lock")) < 2:
+            assert time.monotonic() < deadline and main.poll() is None, main.stderr.read().decode() if main.poll() is not None else "no seed started"
+            time.sleep(0.1)
+        started = {p.name for p in tmp_path.iterdir()}
+        main.send_signal(signal.SIGTERM)
+        status = main.wait(timeout=60)
+        # no process of the training's session is left
+        while True:
+            try:
+                os.killpg(main.pid, 0)
+            except ProcessLookupError:
+                break
+            assert time.monotonic() < deadline, "a worker outlived the terminated training"
+            time.sleep(0.1)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(main.pid, signal.SIGKILL)
+    assert status == 128 + signal.SIGTERM
+    time.sleep(2)
+    assert {p.name for p in tmp_path.iterdir()} == started  # nothing went on with the other seeds
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
+    assert len(list(tmp_path.glob("*/q_table.json"))) == 3
