@@ -155,16 +155,19 @@ def test_a_terminated_training_stops_its_workers_and_resumes(tmp_path):
     import sys
     import time
 
+    runs, log = tmp_path / "runs", tmp_path / "stderr.txt"
     command = [sys.executable, "-m", "marl_robobo", "train", "obstacle_avoidance", "--seeds", "3", "--workers", "2",
-               "--out", str(tmp_path), "--no-evaluate", "--epochs", "2", "--steps", "4000"]  # fmt: skip
-    main = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+               "--out", str(runs), "--no-evaluate", "--epochs", "2", "--steps", "4000"]  # fmt: skip
+    with log.open("wb") as stderr:
+        main = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=stderr)
     try:
         deadline = time.monotonic() + 120
         # both workers are training once two seeds' locks name their writers
-        while sum(p.read_text().startswith("process") for p in tmp_path.glob("*/.lock")) < 2:
-            assert time.monotonic() < deadline and main.poll() is None, main.stderr.read().decode() if main.poll() is not None else "no seed started"
+        while sum(p.read_text().startswith("process") for p in runs.glob("*/.lock")) < 2:
+            assert main.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, "no two seeds started"
             time.sleep(0.1)
-        started = {p.name for p in tmp_path.iterdir()}
+        started = {p.name for p in runs.iterdir()}
         main.send_signal(signal.SIGTERM)
         status = main.wait(timeout=60)
         # no process of the training's session is left
@@ -180,6 +183,6 @@ def test_a_terminated_training_stops_its_workers_and_resumes(tmp_path):
             os.killpg(main.pid, signal.SIGKILL)
     assert status == 128 + signal.SIGTERM
     time.sleep(2)
-    assert {p.name for p in tmp_path.iterdir()} == started  # nothing went on with the other seeds
+    assert {p.name for p in runs.iterdir()} == started  # nothing went on with the other seeds
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=600)
-    assert len(list(tmp_path.glob("*/q_table.json"))) == 3
+    assert len(list(runs.glob("*/q_table.json"))) == 3
