@@ -230,8 +230,14 @@ def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes,
     from marl_robobo.experiments.evaluation import evaluate_chase
     from marl_robobo.learning import QTableMismatch
 
-    if epsilon and (policy != "learned" or task == "predator_prey"):
-        raise click.BadParameter("only a learned table of a single-robot task takes an epsilon", param_hint="--epsilon")
+    from marl_robobo.experiments.measures import check_table_epsilon
+
+    if epsilon and policy != "learned":
+        raise click.BadParameter(f"only a learned table takes an epsilon; --policy {policy} drives as it is", param_hint="--epsilon")
+    try:
+        check_table_epsilon(task, epsilon)
+    except ValueError as err:
+        raise click.BadParameter(message_of(err), param_hint="--epsilon") from None
     if out:
         _check_writable(out.parent)
     steps = steps or (500 if task == "predator_prey" else 1000)

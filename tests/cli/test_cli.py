@@ -85,10 +85,13 @@ def test_evaluate_a_dithering_table(tmp_path):
         frames[epsilon] = pd.read_csv(out)
     assert set(frames["0"].policy) == {"learned"} and set(frames["0.5"].policy) == {"learned_eps0.5"}
     assert not frames["0"].coverage.equals(frames["0.5"].coverage)  # other actions, another path
-    for args, hint in ((["--epsilon", "1.5"], "--epsilon"), (["--epsilon", "0.1", "--policy", "random"], "--epsilon")):
-        result = runner.invoke(main, ["evaluate", "obstacle_avoidance", "--scenario", "oa_walls", "--episodes", "1", *args]
+    for task, args, hint in (("obstacle_avoidance", ["--epsilon", "1.5"], "--epsilon"),
+                             ("obstacle_avoidance", ["--epsilon", "0.1", "--policy", "random"], "--policy random drives as it is"),
+                             ("predator_prey", ["--epsilon", "0.1", "--policy", "random"], "--policy random drives as it is"),
+                             ("predator_prey", ["--epsilon", "0.1"], "predator-prey tables are evaluated greedily")):  # fmt: skip
+        result = runner.invoke(main, ["evaluate", task, "--scenario", "oa_walls", "--episodes", "1", *args]
                                + (["--table", table] if "random" not in args else []))  # fmt: skip
-        assert result.exit_code == 2 and hint in result.output
+        assert result.exit_code == 2 and hint in result.output, result.output
 
 
 def test_evaluate_a_baseline_on_a_map_never_trained_on():
