@@ -228,9 +228,8 @@ def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes,
 
     from marl_robobo.experiments.evaluation import evaluate as run
     from marl_robobo.experiments.evaluation import evaluate_chase
-    from marl_robobo.learning import QTableMismatch
-
     from marl_robobo.experiments.measures import check_table_epsilon
+    from marl_robobo.learning import QTableMismatch
 
     if epsilon and policy != "learned":
         raise click.BadParameter(f"only a learned table takes an epsilon; --policy {policy} drives as it is", param_hint="--epsilon")
