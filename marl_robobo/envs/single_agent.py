@@ -29,10 +29,10 @@ from marl_robobo.sim.reality import load_reality
 from marl_robobo.sim.render import compose
 from marl_robobo.sim.robot import wheel_speed
 from marl_robobo.sim.scenario import Scenario
-from marl_robobo.tasks.actions import MOVE_ACTIONS, turn_of, wheel_commands, with_reverse_speed
+from marl_robobo.tasks.actions import MOVE_ACTIONS, wheel_commands, with_reverse_speed
 from marl_robobo.tasks.coverage import Coverage
 from marl_robobo.tasks.perception import BlobStates
-from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts
+from marl_robobo.tasks.single import Foraging, ObstacleAvoidance, StepFacts, remember_action
 
 
 class RoboboTaskEnv(gym.Env):
@@ -145,7 +145,7 @@ class RoboboTaskEnv(gym.Env):
         self.world.set_wheels(0, *wheel_commands(act, self.np_random))
         events = self.world.step()
         self._steps += 1
-        self._memory["turn"] = turn_of(act)  # for the states that remember the last turn
+        remember_action(self._memory, act)
         x, y, _ = self.world.poses[0]
         forward = (x - x0) * math.cos(heading) + (y - y0) * math.sin(heading)
         readings, blob, state = self._sense()

@@ -17,7 +17,8 @@ import numpy as np
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
 from marl_robobo.sim.reality import RealityProfile, load_reality
-from marl_robobo.tasks.actions import turn_of, wheel_commands
+from marl_robobo.tasks.actions import wheel_commands
+from marl_robobo.tasks.single import remember_action
 
 _ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
 
@@ -62,6 +63,6 @@ class TableController:
         state = self.task.state(np.asarray(readings, dtype=float), blob, self.memory)
         allowed = self.allowed[state] if self.allowed is not None else None
         action = self.task.actions[epsilon_greedy_action(self.table.values[state], self.epsilon, self.rng, allowed)]
-        self.memory["turn"] = turn_of(action)  # as the environment remembers it, for the next state
+        remember_action(self.memory, action)  # as the environment does, for the next state
         left, right = wheel_commands(action, self.rng)
         return Decision(state, self.task.states[state], action.name, int(left), int(right))

@@ -174,8 +174,7 @@ class ObstacleAvoidance:
 
     def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
         """The state of eight readings; ``memory`` keeps what the options remember between
-        steps (``"turn"``: the last action's :func:`~marl_robobo.tasks.actions.turn_of`, set by
-        whoever steps the robot: the environment and the robot controller)."""
+        steps (``"turn"``: the last action's, see :func:`remember_action`)."""
         obstacle = self.ir.classify(readings)
         state = self._remembered(obstacle, memory) if self.side_memory else _OA_STATE_OF[obstacle]
         if self.split_back and obstacle == Obstacle.BACK_BOTH:
@@ -233,6 +232,14 @@ class ObstacleAvoidance:
         if self.split_back and self.states[state] in OA_SPLIT_BACK_STATES:
             return action.name == ("back_left" if state == 5 else "back_right")
         return (state, action.name) in _BAD_DECISIONS or (state, action.name) in _MEMORY_BAD_DECISIONS
+
+
+def remember_action(memory: dict, action: Action) -> None:
+    """Keep in a task's state ``memory`` what the next state reads of the action just taken:
+    which way it turned the robot (:func:`~marl_robobo.tasks.actions.turn_of`, for
+    ``turn_memory``). Whoever steps the robot calls it: the environment and the robot
+    controller."""
+    memory["turn"] = turn_of(action)
 
 
 def oa_task_states(side_memory: int, split_back: bool = False, turn_memory: bool = False) -> tuple[tuple[str, ...], tuple[float, ...]]:
