@@ -34,6 +34,14 @@ each state's action on its own visits. A state that is its own mirror image (``o
 ``nothing``) climbs alone; the current policy, which need not be symmetric, is kept unless a
 candidate scores more.
 
+With ``confirm = N``, a climb adopts a state's best candidate only if it also scores more
+than the current policy over N start poses (and maps) of their own: a round compares a few
+dozen candidates on the same starts, and where their differences are of the order of the
+scoring's noise some beat the current policy there by luck alone, a change that the next
+starts do not bear out. The rows of phase ``round_confirm`` (``polish_confirm``) hold both
+scores of each confirmation; a state whose candidate is turned down keeps its action, held a
+float step above the candidate's score in its row.
+
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
 how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`), for the
@@ -77,7 +85,11 @@ class RolloutSpec:
     :class:`PolishSpec`: ``rounds`` of coordinate ascent, each policy scored over ``starts``
     episodes of ``steps`` steps on each of ``scenarios`` (none named: every stage's map), less
     ``crash_cost`` per crash (in units of a random walk's measure), by the foraging measure
-    named, dithering at ``epsilon`` of the steps (see :class:`PolicyScorer`)."""
+    named, dithering at ``epsilon`` of the steps (see :class:`PolicyScorer`). With ``confirm``,
+    a state's best candidate replaces the current action only if it also scores more over
+    ``confirm`` other start poses (and maps): with a few dozen candidates a round, some beat the
+    current policy on the starts by luck alone, and a second set of starts turns most of those
+    down (see :func:`_ascend`)."""
 
     rounds: int = field(default=0, metadata={"min": 0, "strict": False})
     starts: int = _positive_count(4)
@@ -87,6 +99,7 @@ class RolloutSpec:
     foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
     epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
     mirror: bool = False  # a state and its mirror image climb together, to mirrored actions
+    confirm: int = field(default=0, metadata={"min": 0, "strict": False})  # start poses a change must also win on (0: none)
 
 
 @dataclass(frozen=True)
@@ -227,13 +240,14 @@ class ChaseScorer(PolicyScorer):
 
 
 def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None,
-           state_file: Path | None = None, mirror: bool = False) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
+           state_file: Path | None = None, mirror: bool = False, confirm: PolicyScorer | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
     """The restarts' greedy policies, improved by coordinate ascent from the best-scoring one
     down until one reaches ``target``, and the best of the improved ones (see the module's
     docstring); returns the refined table and one row per scored policy. With ``state_file``,
     every finished climb is saved there, and climbs found there are not made again (scores
     are deterministic, so a resumed refinement ends where an uninterrupted one does). With
-    ``mirror``, the climbs move mirrored states together."""
+    ``mirror``, the climbs move mirrored states together; with ``confirm``, a change is adopted
+    only if it scores more there too."""
     rows, restart_scores = [], []
     for k, table in enumerate(tables):
         restart_scores.append(scorer(_held(table.values, scorer.mask).argmax(axis=1)))
@@ -246,11 +260,11 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
             rows += climb["rows"]
             climbs[k] = (climb["score"], QTable.from_dict(climb["table"], str(state_file)))
         else:
-            climbed = _ascend(tables[k], k, scorer, rounds, rows, mirror=mirror)
+            climbed = _ascend(tables[k], k, scorer, rounds, rows, mirror=mirror, confirm=confirm)
             climbs[k] = (scorer(climbed.values.argmax(axis=1)), climbed)
             if state_file is not None:
                 done = [{"restart": j, "score": score, "table": table.to_dict(),
-                         "rows": [r for r in rows if r["phase"] == "round" and r["restart"] == j]}
+                         "rows": [r for r in rows if r["phase"] in ("round", "round_confirm") and r["restart"] == j]}
                         for j, (score, table) in climbs.items()]  # fmt: skip
                 write_json_atomic(state_file, {"climbs": done})
         if bar is not None:
@@ -264,14 +278,16 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
     return refined, pd.DataFrame(rows)
 
 
-def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None, mirror: bool = False) -> tuple[QTable, pd.DataFrame]:
+def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None, mirror: bool = False,
+           confirm: PolicyScorer | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
     """The refined ``table`` climbed again for ``rounds`` rounds on ``scorer``'s rollouts (see
-    :class:`PolishSpec`; with ``mirror``, mirrored states together); returns it and one row per
-    scored policy (phase ``"polish"``). Its ``refined`` metadata gains ``polish``: the scores
-    before and after, on these rollouts."""
+    :class:`PolishSpec`; with ``mirror``, mirrored states together; with ``confirm``, a change
+    adopted only if it scores more there too); returns it and one row per scored policy (phase
+    ``"polish"``, and ``"polish_confirm"``). Its ``refined`` metadata gains ``polish``: the
+    scores before and after, on these rollouts."""
     rows: list = []
     before = scorer(table.values.argmax(axis=1))
-    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar, mirror)
+    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar, mirror, confirm)
     polished.metadata["refined"] = {**table.metadata["refined"],
                                     "polish": {"score_before": before, "score": scorer(polished.values.argmax(axis=1))}}  # fmt: skip
     return polished, pd.DataFrame(rows)
@@ -307,11 +323,14 @@ def mirror_pairs(labels: tuple[str, ...]) -> list[int]:
 
 
 def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None,
-            mirror: bool = False) -> QTable:  # fmt: skip
+            mirror: bool = False, confirm: PolicyScorer | None = None) -> QTable:  # fmt: skip
     """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores
     (those of its allowed actions under the scorer's action mask, the masked ones held below
     them; ``bar``, if given, moves on at every state). With ``mirror``, a state and its mirror
-    image move together, to mirrored actions (see the module's docstring)."""
+    image move together, to mirrored actions (see the module's docstring). With ``confirm``, a
+    state's best candidate is adopted only if it also scores more than the current policy
+    there (rows of phase ``<phase>_confirm`` hold both scores); one turned down keeps its row's
+    score, and the kept action is held a float step above it."""
     values = _held(base.values, scorer.mask)  # the climb starts from the greedy policy among the allowed actions
     policy = values.argmax(axis=1)
     n_states, n_actions = values.shape
@@ -330,6 +349,11 @@ def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows:
             scores[candidates] = [scorer(_with(policy, s, a, m, flip)) for a in candidates]
             current = scorer(policy)  # a pair's current policy need not be among the symmetric candidates
             adopted = scores.max() > current
+            if adopted and confirm is not None:  # the best candidate scores more on other starts too, or is turned down
+                candidate = _with(policy, s, int(scores.argmax()), m, flip)
+                adopted = confirm(candidate) > confirm(policy)
+                rows += [{"phase": f"{phase}_confirm", "restart": restart, "round": round_, "state": base.states[s],
+                          "action": base.actions[compared[s]], "score": confirm(compared)} for compared in (policy, candidate)]  # fmt: skip
             if adopted:
                 policy, changed = _with(policy, s, int(scores.argmax()), m, flip), True
             rows_of = {s: scores} if m == s else {s: scores, m: scores[flip]}  # m's action b: s takes b's mirror image
@@ -338,8 +362,9 @@ def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows:
                     row[policy[state]] = current
                 values[state] = row
                 hold_masked_below(values, scorer.mask, state)
-                if np.count_nonzero(row == row[policy[state]]) > 1:  # a tie keeps its action
-                    values[state, policy[state]] = np.nextafter(row[policy[state]], np.inf)
+                others = np.delete(row, policy[state]).max()
+                if others >= row[policy[state]]:  # a tie, or a candidate turned down, keeps its action
+                    values[state, policy[state]] = np.nextafter(others, np.inf)
                 rows += [{"phase": phase, "restart": restart, "round": round_, "state": base.states[state],
                           "action": base.actions[a], "score": float(row[a])} for a in np.flatnonzero(np.isfinite(row))]  # fmt: skip
             if bar is not None:

@@ -201,6 +201,12 @@ def _scorer(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer:
     return PolicyScorer(envs, starts, spec.steps, spec.crash_cost, spec.foraging_measure, spec.epsilon)
 
 
+def _confirmation(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer | None:
+    """The rollouts that confirm a climb's changes: ``spec.confirm`` start poses of their own
+    (none without)."""
+    return _scorer(protocol, dataclasses.replace(spec, starts=spec.confirm), seed, stream) if spec.confirm else None
+
+
 def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
     """Every restart's Q-learning run, then rollout refinement (see :mod:`marl_robobo.experiments.refinement`);
     returns every restart's per-epoch metrics, ``restart`` naming the restart. The refinement
@@ -235,12 +241,14 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
     scorer = _scorer(protocol, spec, seed, 91)
     bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
                file=sys.stderr, leave=False)  # fmt: skip
-    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json", spec.mirror)
+    table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json", spec.mirror,
+                                _confirmation(protocol, spec, seed, 93))  # fmt: skip
     bar.close()
     if spec.polish.rounds:  # not kept part-way: an interrupted polish climbs again on resuming
         bar = tqdm(total=spec.polish.rounds * len(table.states), desc=f"{protocol.name} seed {seed} polishing", unit="state",
                    disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
-        table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar, spec.polish.mirror)
+        table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar, spec.polish.mirror,
+                                 _confirmation(protocol, spec.polish, seed, 94))  # fmt: skip
         bar.close()
         comparisons = pd.concat([comparisons, polished], ignore_index=True)
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0], agent))

@@ -333,6 +333,7 @@ def test_a_refined_chase_keeps_the_predators_table_and_resumes_as_an_uninterrupt
     ('polish = { rounds = -1 }', "refine.polish.rounds"),
     ('polish = { rounds = 1, epsilon = 1.5 }', "refine.polish.epsilon"),
     ('mirror = "yes"', "refine.mirror"),
+    ('polish = { rounds = 1, confirm = -4 }', "refine.polish.confirm"),
 ])  # fmt: skip
 def test_bad_refine_options_name_the_key(tmp_path, refine, key):
     path = tmp_path / "bad.toml"
@@ -372,3 +373,63 @@ def test_the_mask_shapes_the_refined_table_and_leaves_q_learning_as_it_is(tmp_pa
     refined = QTable.load(tmp_path / "masked" / "q_table.json")
     assert all((row[~allowed] < row[allowed].min()).all() for row, allowed in zip(refined.values, mask))
     assert refined.metadata["env"]["mask_reverse_behind"]
+
+
+def test_a_confirmed_polish_adopts_only_the_changes_that_also_win_on_other_starts():
+    refined, _ = refine([table_of(REVERSING)], scorer(), rounds=0)
+    own = PolicyScorer(scorer().envs, [5, 6, 7], 200, crash_cost=0.5)
+    other = PolicyScorer(scorer().envs, [30, 31], 200, crash_cost=0.5)
+    polished, rows = polish(refined, own, rounds=2, confirm=other)
+    # every change passes a confirmation: replaying them gives the polished policy
+    policy, outcomes = indices(REVERSING), []
+    confirmations = rows[rows.phase == "polish_confirm"]
+    for current, candidate in zip(confirmations.iloc[::2].itertuples(), confirmations.iloc[1::2].itertuples()):
+        s = OA_STATES.index(current.state)
+        assert candidate.state == current.state and current.action == ACTIONS[policy[s]]
+        assert current.score == other(policy)
+        outcomes.append(candidate.score > current.score)
+        if outcomes[-1]:
+            policy[s] = ACTIONS.index(candidate.action)
+    assert any(outcomes) and not all(outcomes)  # changes adopted and changes turned down
+    assert list(polished.values.argmax(axis=1)) == policy
+    for row in polished.values:
+        assert np.count_nonzero(row == row.max()) == 1
+    # a turned-down candidate keeps its score in its state's row, a float step below the kept action's
+    last = rows[(rows.phase == "polish") & (rows["round"] == rows["round"].max())]
+    below = [state for state in OA_STATES if last[last.state == state].score.max() > polished.values[OA_STATES.index(state)].max()]
+    assert not below
+    outscored = [s for s, state in enumerate(OA_STATES) if last[last.state == state].score.max() > own(policy)]
+    assert outscored and all(polished.values[s].max() == np.nextafter(last[last.state == OA_STATES[s]].score.max(), np.inf) for s in outscored)
+
+
+def test_confirming_on_the_climbs_own_starts_climbs_as_without():
+    refined, _ = refine([table_of(REVERSING)], scorer(), rounds=0)
+    own = PolicyScorer(scorer().envs, [5, 6, 7], 200, crash_cost=0.5)
+    plain, plain_rows = polish(refined, own, rounds=2)
+    same, rows = polish(refined, own, rounds=2, confirm=own)
+    assert np.array_equal(plain.values, same.values) and (rows.phase == "polish_confirm").sum() >= 2
+    pd.testing.assert_frame_equal(plain_rows, rows[rows.phase == "polish"].reset_index(drop=True))
+
+
+def test_a_refinement_resumed_from_its_state_file_keeps_its_confirmations(tmp_path):
+    tables = [table_of(REVERSING), table_of(["forwards"] * len(OA_STATES))]
+    other = PolicyScorer(scorer().envs, [30], 150, crash_cost=0.5)
+    whole, rows = refine(tables, scorer(), rounds=1, target=np.inf, state_file=tmp_path / "state.json", confirm=other)
+    assert (rows.phase == "round_confirm").sum() >= 2 and set(rows[rows.phase == "round"].restart) == {0, 1}
+    again, resumed = refine(tables, scorer(), rounds=1, target=np.inf, state_file=tmp_path / "state.json", confirm=other)
+    assert np.array_equal(whole.values, again.values)
+    pd.testing.assert_frame_equal(rows, resumed)
+
+
+def test_a_protocol_confirms_its_climbs_changes_on_starts_of_their_own(tmp_path):
+    protocol = tiny_refined()
+    polish_spec = dataclasses.replace(protocol.refine.polish, rounds=1, starts=1, confirm=1)
+    protocol = dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, confirm=1, polish=polish_spec))
+    train(protocol, seed=4, out_dir=tmp_path / "run", progress=False)
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["protocol"]["refine"]["confirm"] == config["protocol"]["refine"]["polish"]["confirm"] == 1
+    rows = pd.read_csv(tmp_path / "run" / "refine.csv")
+    assert {"round_confirm", "polish_confirm"} <= set(rows.phase)
+    table = QTable.load(tmp_path / "run" / "q_table.json")
+    for row in table.values:
+        assert np.count_nonzero(row == row.max()) == 1
