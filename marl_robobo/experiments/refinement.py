@@ -44,9 +44,10 @@ float step above the candidate's score in its row.
 
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
-how soon it has eaten all of it (``"steps_to_all_food"``, see :class:`PolicyScorer`), for the
-chase, how soon the predator catches its scripted prey (:class:`ChaseScorer`; a protocol whose
-prey learns too, or with more than one predator, has no refinement); as a
+how soon it has eaten all of it (``"steps_to_all_food"``, or ``"log_steps_to_all_food"``: see
+:class:`PolicyScorer`), for the chase, how soon the predator catches its scripted prey
+(:class:`ChaseScorer`; a protocol whose prey learns too, or with more than one predator, has
+no refinement); as a
 multiple of what a random walk reaches on the same maps from the same starts, minus
 ``crash_cost`` per crash; over ``starts`` episodes of ``steps`` steps on each of the stages'
 maps (or of the ``scenarios`` named), from the same start poses (and food) for every policy.
@@ -96,7 +97,7 @@ class RolloutSpec:
     steps: int = _positive_count(500)
     crash_cost: float = field(default=0.5, metadata={"min": 0, "strict": False})
     scenarios: tuple[str, ...] = ()
-    foraging_measure: Literal["food_per_step", "steps_to_all_food"] = "food_per_step"
+    foraging_measure: Literal["food_per_step", "steps_to_all_food", "log_steps_to_all_food"] = "food_per_step"
     epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
     mirror: bool = False  # a state and its mirror image climb together, to mirrored actions
     confirm: int = field(default=0, metadata={"min": 0, "strict": False})  # start poses a change must also win on (0: none)
@@ -142,20 +143,23 @@ class PolicyScorer:
     the starts divided by the policy's. A mean of times weighs the slow episodes, where the
     mean of rates weighs the fast ones: it favours the policy that finishes everywhere over
     the one that eats the easy food quickest, which is what a held-out rate of finished
-    episodes asks for.
+    episodes asks for. ``"log_steps_to_all_food"`` takes geometric means of the same times
+    instead: a tenth off a quick episode counts as much as a tenth off a slow one, which is
+    what a ratio of median times asks for.
     """
 
     def __init__(self, envs: list, start_seeds: list[int], steps: int, crash_cost: float, foraging_measure: str = "food_per_step",
                  epsilon: float = 0.0):  # fmt: skip
         self.envs, self.start_seeds, self.steps, self.crash_cost, self.epsilon = envs, start_seeds, steps, crash_cost, epsilon
-        self.by_time = foraging_measure == "steps_to_all_food"
+        self.by_time = foraging_measure in ("steps_to_all_food", "log_steps_to_all_food")
+        self._centre = _geometric_mean if foraging_measure == "log_steps_to_all_food" else np.mean
         # a task's action mask: the climbs compare only allowed actions, and a dithering policy draws among them
         self.mask = getattr(getattr(envs[0], "task", None), "action_mask", None)
         self._allowed = allowed_actions(self.mask)
         self.scores: dict[tuple[int, ...], float] = {}
         # what a random walk reaches on each map from the same starts (at least one cell, or one
         # item in the whole episode): the unit of the measure
-        self.random_unit = [max(np.mean([self._episode(env, s, None)[0] for s in start_seeds]), self._least(env)) for env in envs]
+        self.random_unit = [max(self._mean(env, [self._episode(env, s, None)[0] for s in start_seeds]), self._least(env)) for env in envs]
 
     def __call__(self, policy) -> float:
         key = tuple(int(a) for a in policy)
@@ -167,13 +171,17 @@ class PolicyScorer:
                 per_map = []
                 for env, unit in zip(self.envs, self.random_unit):
                     measures, crashes = np.array([self._episode(env, s, key) for s in self.start_seeds]).T
-                    ratio = unit / measures.mean() if self._timed(env) else measures.mean() / unit
+                    ratio = unit / self._mean(env, measures) if self._timed(env) else measures.mean() / unit
                     per_map.append(ratio - self.crash_cost * crashes.mean())
                 self.scores[key] = float(np.mean(per_map))
         return self.scores[key]
 
     def _timed(self, env) -> bool:
         return self.by_time and bool(env.scenario.food.count)
+
+    def _mean(self, env, measures: list[float]) -> float:
+        """The mean of a map's measures over the starts: geometric for log times."""
+        return float(self._centre(measures) if self._timed(env) else np.mean(measures))
 
     def _least(self, env) -> float:
         if self._timed(env):
@@ -291,6 +299,10 @@ def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None, mirror: b
     polished.metadata["refined"] = {**table.metadata["refined"],
                                     "polish": {"score_before": before, "score": scorer(polished.values.argmax(axis=1))}}  # fmt: skip
     return polished, pd.DataFrame(rows)
+
+
+def _geometric_mean(values) -> float:
+    return float(np.exp(np.mean(np.log(values))))
 
 
 def _held(values: np.ndarray, mask: np.ndarray | None) -> np.ndarray:

@@ -129,24 +129,26 @@ def test_a_dithering_policy_is_scored_with_its_random_actions():
     assert everything(indices(SEEK)) == everything(indices(["backwards"] * 12))
 
 
-def test_steps_to_all_food_is_a_random_walks_mean_time_over_the_policys():
+@pytest.mark.parametrize("measure, mean", [("steps_to_all_food", np.mean), ("log_steps_to_all_food", lambda t: np.exp(np.mean(np.log(t))))])
+def test_steps_to_all_food_is_a_random_walks_mean_time_over_the_policys(measure, mean):
     from marl_robobo.envs.single_agent import ForagingEnv
 
     env, starts, steps = ForagingEnv(max_steps=300, food_reward=100.0), [0, 1, 2], 300
-    score = PolicyScorer([env], starts, steps, crash_cost=0.25, foraging_measure="steps_to_all_food")
+    score = PolicyScorer([env], starts, steps, crash_cost=0.25, foraging_measure=measure)
 
     def mean_time(policy):
         runs = [rollout(env, s, policy, steps) for s in starts]
         # an unfinished episode at its own rate, one item counted when it ate none
         times = [t if eaten == 7 else t * 7 / max(eaten, 1) for eaten, t, _ in runs]
-        return np.mean(times), np.mean([c for *_, c in runs])
+        return mean(times), np.mean([c for *_, c in runs])
 
     walk, _ = mean_time(None)
     for policy in (indices(SEEK), indices(HOVER)):
         time, crashes = mean_time(policy)
         assert score(policy) == pytest.approx(walk / time - 0.25 * crashes)
     finished = [rollout(env, s, indices(SEEK), steps) for s in starts]
-    assert any(eaten == 7 for eaten, *_ in finished) and any(eaten < 7 for eaten, *_ in finished)  # both kinds counted
+    # both kinds counted (and unequal times, where the geometric and the arithmetic mean differ)
+    assert any(eaten == 7 for eaten, *_ in finished) and any(eaten < 7 for eaten, *_ in finished)
 
 
 def test_polish_climbs_the_kept_policy_on_rollouts_of_its_own():
@@ -328,6 +330,7 @@ def test_a_refined_chase_keeps_the_predators_table_and_resumes_as_an_uninterrupt
     ('scenarios = ["no_such_map"]', "refine.scenarios[0]"),
     ('foraging_measure = "steps_to_all_food"', "refine.foraging_measure"),  # an obstacle avoidance protocol
     ('foraging_measure = "fastest"', "refine.foraging_measure"),
+    ('polish = { rounds = 1, foraging_measure = "log_steps_to_all_food" }', "refine.polish.foraging_measure"),
     ('polish = { rounds = 1, scenarios = ["no_such_map"] }', "refine.polish.scenarios[0]"),
     ('polish = { rounds = 1, foraging_measure = "steps_to_all_food" }', "refine.polish.foraging_measure"),
     ('polish = { rounds = -1 }', "refine.polish.rounds"),
