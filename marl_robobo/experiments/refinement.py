@@ -360,14 +360,13 @@ def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows:
             scores = np.full(n_actions, -np.inf)
             scores[candidates] = [scorer(_with(policy, s, a, m, flip)) for a in candidates]
             current = scorer(policy)  # a pair's current policy need not be among the symmetric candidates
-            adopted = scores.max() > current
+            candidate, adopted = _with(policy, s, int(scores.argmax()), m, flip), scores.max() > current
             if adopted and confirm is not None:  # the best candidate scores more on other starts too, or is turned down
-                candidate = _with(policy, s, int(scores.argmax()), m, flip)
                 adopted = confirm(candidate) > confirm(policy)
                 rows += [{"phase": f"{phase}_confirm", "restart": restart, "round": round_, "state": base.states[s],
                           "action": base.actions[compared[s]], "score": confirm(compared)} for compared in (policy, candidate)]  # fmt: skip
             if adopted:
-                policy, changed = _with(policy, s, int(scores.argmax()), m, flip), True
+                policy, changed = candidate, True
             rows_of = {s: scores} if m == s else {s: scores, m: scores[flip]}  # m's action b: s takes b's mirror image
             for state, row in rows_of.items():
                 if not adopted:  # the kept policy's own score, at least every candidate's
