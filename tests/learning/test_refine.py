@@ -419,7 +419,9 @@ def test_a_refinement_resumed_from_its_state_file_keeps_its_confirmations(tmp_pa
     other = PolicyScorer(scorer().envs, [30], 150, crash_cost=0.5)
     whole, rows = refine(tables, scorer(), rounds=1, target=np.inf, state_file=tmp_path / "state.json", confirm=other)
     assert (rows.phase == "round_confirm").sum() >= 2 and set(rows[rows.phase == "round"].restart) == {0, 1}
-    again, resumed = refine(tables, scorer(), rounds=1, target=np.inf, state_file=tmp_path / "state.json", confirm=other)
+    fresh, fresh_other = scorer(), PolicyScorer(scorer().envs, [30], 150, crash_cost=0.5)
+    again, resumed = refine(tables, fresh, rounds=1, target=np.inf, state_file=tmp_path / "state.json", confirm=fresh_other)
+    assert len(fresh.scores) == 2 and not fresh_other.scores  # the climbs read back, not climbed again
     assert np.array_equal(whole.values, again.values)
     pd.testing.assert_frame_equal(rows, resumed)
 
