@@ -89,8 +89,8 @@ class RolloutSpec:
     named, dithering at ``epsilon`` of the steps (see :class:`PolicyScorer`). With ``confirm``,
     a state's best candidate replaces the current action only if it also scores more over
     ``confirm`` other start poses (and maps): with a few dozen candidates a round, some beat the
-    current policy on the starts by luck alone, and a second set of starts turns most of those
-    down (see :func:`_ascend`)."""
+    current policy on the starts by luck alone, and a second set of starts can turn those down,
+    though a noisy one turns down real improvements too (see :func:`_ascend` and the README)."""
 
     rounds: int = field(default=0, metadata={"min": 0, "strict": False})
     starts: int = _positive_count(4)
