@@ -42,6 +42,11 @@ starts do not bear out. The rows of phase ``round_confirm`` (``polish_confirm``)
 scores of each confirmation; a state whose candidate is turned down keeps its action, held a
 float step above the candidate's score in its row.
 
+With ``fresh_starts = true``, every round after a climb's first scores on start poses (and
+maps) of its own, the next ``starts`` of the same stream: on fixed starts the rounds go on
+adopting the changes that win there by luck, and what one round adopted by luck the next can
+undo on starts that do not favour it. The rows' ``round`` tells which starts scored them.
+
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
 how soon it has eaten all of it (``"steps_to_all_food"``, or ``"log_steps_to_all_food"``: see
@@ -66,6 +71,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -101,6 +107,7 @@ class RolloutSpec:
     epsilon: float = field(default=0.0, metadata={"min": 0.0, "max": 1.0, "strict": False})  # scores the table dithering
     mirror: bool = False  # a state and its mirror image climb together, to mirrored actions
     confirm: int = field(default=0, metadata={"min": 0, "strict": False})  # start poses a change must also win on (0: none)
+    fresh_starts: bool = False  # every round after the first scores on start poses (and maps) of its own
 
 
 @dataclass(frozen=True)
@@ -248,14 +255,16 @@ class ChaseScorer(PolicyScorer):
 
 
 def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: float = 1.0, bar=None,
-           state_file: Path | None = None, mirror: bool = False, confirm: PolicyScorer | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
+           state_file: Path | None = None, mirror: bool = False, confirm: PolicyScorer | None = None,
+           fresh: Callable[[int], PolicyScorer] | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
     """The restarts' greedy policies, improved by coordinate ascent from the best-scoring one
     down until one reaches ``target``, and the best of the improved ones (see the module's
     docstring); returns the refined table and one row per scored policy. With ``state_file``,
     every finished climb is saved there, and climbs found there are not made again (scores
     are deterministic, so a resumed refinement ends where an uninterrupted one does). With
     ``mirror``, the climbs move mirrored states together; with ``confirm``, a change is adopted
-    only if it scores more there too."""
+    only if it scores more there too; with ``fresh``, round r >= 1 of a climb scores on
+    ``fresh(r)``'s rollouts (the climbs are compared on ``scorer``'s)."""
     rows, restart_scores = [], []
     for k, table in enumerate(tables):
         restart_scores.append(scorer(_held(table.values, scorer.mask).argmax(axis=1)))
@@ -268,7 +277,7 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
             rows += climb["rows"]
             climbs[k] = (climb["score"], QTable.from_dict(climb["table"], str(state_file)))
         else:
-            climbed = _ascend(tables[k], k, scorer, rounds, rows, mirror=mirror, confirm=confirm)
+            climbed = _ascend(tables[k], k, scorer, rounds, rows, mirror=mirror, confirm=confirm, fresh=fresh)
             climbs[k] = (scorer(climbed.values.argmax(axis=1)), climbed)
             if state_file is not None:
                 done = [{"restart": j, "score": score, "table": table.to_dict(),
@@ -287,15 +296,16 @@ def refine(tables: list[QTable], scorer: PolicyScorer, rounds: int, target: floa
 
 
 def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None, mirror: bool = False,
-           confirm: PolicyScorer | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
+           confirm: PolicyScorer | None = None, fresh: Callable[[int], PolicyScorer] | None = None) -> tuple[QTable, pd.DataFrame]:  # fmt: skip
     """The refined ``table`` climbed again for ``rounds`` rounds on ``scorer``'s rollouts (see
     :class:`PolishSpec`; with ``mirror``, mirrored states together; with ``confirm``, a change
-    adopted only if it scores more there too); returns it and one row per scored policy (phase
-    ``"polish"``, and ``"polish_confirm"``). Its ``refined`` metadata gains ``polish``: the
-    scores before and after, on these rollouts."""
+    adopted only if it scores more there too; with ``fresh``, round r >= 1 on ``fresh(r)``'s);
+    returns it and one row per scored policy (phase ``"polish"``, and ``"polish_confirm"``).
+    Its ``refined`` metadata gains ``polish``: the scores before and after, on ``scorer``'s
+    rollouts."""
     rows: list = []
     before = scorer(table.values.argmax(axis=1))
-    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar, mirror, confirm)
+    polished = _ascend(table, table.metadata["refined"]["from_restart"], scorer, rounds, rows, "polish", bar, mirror, confirm, fresh)
     polished.metadata["refined"] = {**table.metadata["refined"],
                                     "polish": {"score_before": before, "score": scorer(polished.values.argmax(axis=1))}}  # fmt: skip
     return polished, pd.DataFrame(rows)
@@ -335,14 +345,15 @@ def mirror_pairs(labels: tuple[str, ...]) -> list[int]:
 
 
 def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None,
-            mirror: bool = False, confirm: PolicyScorer | None = None) -> QTable:  # fmt: skip
+            mirror: bool = False, confirm: PolicyScorer | None = None, fresh: Callable[[int], PolicyScorer] | None = None) -> QTable:  # fmt: skip
     """Coordinate ascent from ``base``'s greedy policy; each state's row becomes its six scores
     (those of its allowed actions under the scorer's action mask, the masked ones held below
     them; ``bar``, if given, moves on at every state). With ``mirror``, a state and its mirror
     image move together, to mirrored actions (see the module's docstring). With ``confirm``, a
     state's best candidate is adopted only if it also scores more than the current policy
     there (rows of phase ``<phase>_confirm`` hold both scores); one turned down keeps its row's
-    score, and the kept action is held a float step above it."""
+    score, and the kept action is held a float step above it. With ``fresh``, round r >= 1
+    scores on ``fresh(r)``'s rollouts instead of ``scorer``'s."""
     values = _held(base.values, scorer.mask)  # the climb starts from the greedy policy among the allowed actions
     policy = values.argmax(axis=1)
     n_states, n_actions = values.shape
@@ -351,6 +362,8 @@ def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows:
     flip = mirror_pairs(base.actions) if mirror else list(range(n_actions))
     for round_ in range(rounds):
         changed = False
+        if fresh is not None and round_:
+            scorer = fresh(round_)
         for s in range(n_states):
             m = twin[s]
             if m < s:  # climbed with its mirror image

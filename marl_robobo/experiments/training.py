@@ -11,6 +11,7 @@ through :mod:`~marl_robobo.experiments.refinement`.
 from __future__ import annotations
 
 import copy
+import functools
 import dataclasses
 import sys
 from pathlib import Path
@@ -190,12 +191,13 @@ def _train(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progr
     return pd.DataFrame(rows)
 
 
-def _scorer(protocol: Protocol, spec, seed: int, stream: int) -> PolicyScorer:
+def _scorer(protocol: Protocol, spec, seed: int, stream: int, first: int = 0) -> PolicyScorer:
     """The rollouts a :class:`RefineSpec` or its polish scores policies on: ``spec.starts``
-    start poses drawn from ``seed``'s ``stream``, on ``spec.scenarios`` or else every stage's."""
+    start poses drawn from ``seed``'s ``stream`` (from its ``first``), on ``spec.scenarios`` or
+    else every stage's."""
     scenarios = list(spec.scenarios) or list(dict.fromkeys(stage.scenario for stage in protocol.stages))
     envs = [make_env(protocol, name, spec.steps) for name in scenarios]
-    starts = [epoch_seed(seed, j, stream) for j in range(spec.starts)]
+    starts = [epoch_seed(seed, first + j, stream) for j in range(spec.starts)]
     if protocol.task == "predator_prey":
         return ChaseScorer(envs, starts, spec.steps, spec.crash_cost, spec.epsilon)
     return PolicyScorer(envs, starts, spec.steps, spec.crash_cost, spec.foraging_measure, spec.epsilon)
@@ -205,6 +207,12 @@ def _confirmation(protocol: Protocol, spec, seed: int, stream: int) -> PolicySco
     """The rollouts that confirm a climb's changes: ``spec.confirm`` start poses of their own
     (none without)."""
     return _scorer(protocol, dataclasses.replace(spec, starts=spec.confirm), seed, stream) if spec.confirm else None
+
+
+def _fresh(protocol: Protocol, spec, seed: int, stream: int):
+    """With ``spec.fresh_starts``, round r's rollouts: the next ``spec.starts`` start poses of
+    the climb's ``stream`` after the r rounds' before (none without)."""
+    return functools.cache(lambda r: _scorer(protocol, spec, seed, stream, r * spec.starts)) if spec.fresh_starts else None
 
 
 def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: bool, progress: bool, stop_after: int | None) -> pd.DataFrame:
@@ -242,13 +250,13 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
     bar = tqdm(total=spec.restarts, desc=f"{protocol.name} seed {seed} refining", unit="restart", disable=not progress,
                file=sys.stderr, leave=False)  # fmt: skip
     table, comparisons = refine(tables, scorer, spec.rounds, spec.target, bar, run.path / "refine_state.json", spec.mirror,
-                                _confirmation(protocol, spec, seed, 93))  # fmt: skip
+                                _confirmation(protocol, spec, seed, 93), _fresh(protocol, spec, seed, 91))  # fmt: skip
     bar.close()
     if spec.polish.rounds:  # not kept part-way: an interrupted polish climbs again on resuming
         bar = tqdm(total=spec.polish.rounds * len(table.states), desc=f"{protocol.name} seed {seed} polishing", unit="state",
                    disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
         table, polished = polish(table, _scorer(protocol, spec.polish, seed, 92), spec.polish.rounds, bar, spec.polish.mirror,
-                                 _confirmation(protocol, spec.polish, seed, 94))  # fmt: skip
+                                 _confirmation(protocol, spec.polish, seed, 94), _fresh(protocol, spec.polish, seed, 92))  # fmt: skip
         bar.close()
         comparisons = pd.concat([comparisons, polished], ignore_index=True)
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0], agent))

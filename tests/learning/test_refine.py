@@ -337,6 +337,7 @@ def test_a_refined_chase_keeps_the_predators_table_and_resumes_as_an_uninterrupt
     ('polish = { rounds = 1, epsilon = 1.5 }', "refine.polish.epsilon"),
     ('mirror = "yes"', "refine.mirror"),
     ('polish = { rounds = 1, confirm = -4 }', "refine.polish.confirm"),
+    ('polish = { rounds = 2, fresh_starts = 1 }', "refine.polish.fresh_starts"),
 ])  # fmt: skip
 def test_bad_refine_options_name_the_key(tmp_path, refine, key):
     path = tmp_path / "bad.toml"
@@ -438,3 +439,45 @@ def test_a_protocol_confirms_its_climbs_changes_on_starts_of_their_own(tmp_path)
     table = QTable.load(tmp_path / "run" / "q_table.json")
     for row in table.values:
         assert np.count_nonzero(row == row.max()) == 1
+
+
+def test_a_polish_on_fresh_starts_scores_every_round_after_the_first_on_its_own():
+    refined, _ = refine([table_of(REVERSING)], scorer(), rounds=0)
+    own = PolicyScorer(scorer().envs, [5, 6, 7], 200, crash_cost=0.5)
+    later = {1: PolicyScorer(scorer().envs, [8, 9, 10], 200, crash_cost=0.5)}
+    once, once_rows = polish(refined, own, rounds=1)
+    polished, rows = polish(refined, own, rounds=2, fresh=later.__getitem__)
+    # the first round climbs on the polish's own starts, as it does without fresh ones
+    pd.testing.assert_frame_equal(once_rows, rows[rows["round"] == 0])
+    # replaying the second round on the fresh starts gives its rows and the polished policy
+    policy = once.values.argmax(axis=1)
+    assert later[1](policy) != own(policy)  # the fresh starts score differently
+    second = rows[rows["round"] == 1]
+    assert len(second) == len(OA_STATES) * len(ACTIONS)
+    for s, state in enumerate(OA_STATES):
+        scored = second[second.state == state]
+        variants = {a: policy.copy() for a in range(len(ACTIONS))}
+        for a, variant in variants.items():
+            variant[s] = a
+        assert [later[1](variants[ACTIONS.index(a)]) for a in scored.action] == list(scored.score)
+        best = max(range(len(ACTIONS)), key=lambda a: later[1](variants[a]))
+        if later[1](variants[best]) > later[1](policy):
+            policy = variants[best]
+    assert list(polished.values.argmax(axis=1)) == list(policy)
+
+
+def test_a_protocol_polishes_on_fresh_starts_after_its_first_round(tmp_path):
+    protocol = tiny_refined()
+    runs = {}
+    for fresh in (False, True):
+        polish_spec = dataclasses.replace(protocol.refine.polish, rounds=2, starts=1, steps=150, fresh_starts=fresh)
+        runs[fresh] = dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, polish=polish_spec))
+        train(runs[fresh], seed=4, out_dir=tmp_path / str(fresh), progress=False)
+    config = json.loads((tmp_path / "True" / "config.json").read_text())
+    assert config["protocol"]["refine"]["polish"]["fresh_starts"] and not config["protocol"]["refine"]["fresh_starts"]
+    fixed, fresh = (pd.read_csv(tmp_path / str(f) / "refine.csv") for f in (False, True))
+    first = [rows[(rows.phase != "polish") | (rows["round"] == 0)] for rows in (fixed, fresh)]
+    pd.testing.assert_frame_equal(*first)  # the same climbs up to the polish's second round
+    second = [rows[(rows.phase == "polish") & (rows["round"] == 1)].reset_index(drop=True) for rows in (fixed, fresh)]
+    assert len(second[0]) == len(second[1]) == len(OA_STATES) * len(ACTIONS)
+    assert not second[0].score.equals(second[1].score)  # scored on other starts
