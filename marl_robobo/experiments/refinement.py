@@ -45,7 +45,9 @@ float step above the candidate's score in its row.
 With ``fresh_starts = true``, every round after a climb's first scores on start poses (and
 maps) of its own, the next ``starts`` of the same stream: on fixed starts the rounds go on
 adopting the changes that win there by luck, and what one round adopted by luck the next can
-undo on starts that do not favour it. The rows' ``round`` tells which starts scored them.
+undo on starts that do not favour it, though fresh noise makes changes of its own (in
+``foraging_general`` each round changed more states than the last: see the README). The rows'
+``round`` tells which starts scored them.
 
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
