@@ -72,8 +72,8 @@ masked actions' values lie below the allowed ones in the refined table.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 

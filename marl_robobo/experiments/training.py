@@ -11,8 +11,8 @@ through :mod:`~marl_robobo.experiments.refinement`.
 from __future__ import annotations
 
 import copy
-import functools
 import dataclasses
+import functools
 import sys
 from pathlib import Path
 

@@ -466,18 +466,20 @@ def test_a_polish_on_fresh_starts_scores_every_round_after_the_first_on_its_own(
     assert list(polished.values.argmax(axis=1)) == list(policy)
 
 
-def test_a_protocol_polishes_on_fresh_starts_after_its_first_round(tmp_path):
+@pytest.mark.parametrize("climb", ["refine", "polish"])
+def test_a_protocol_climbs_on_fresh_starts_after_the_first_round(tmp_path, climb):
     protocol = tiny_refined()
     runs = {}
     for fresh in (False, True):
-        polish_spec = dataclasses.replace(protocol.refine.polish, rounds=2, starts=1, steps=150, fresh_starts=fresh)
-        runs[fresh] = dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, polish=polish_spec))
-        train(runs[fresh], seed=4, out_dir=tmp_path / str(fresh), progress=False)
-    config = json.loads((tmp_path / "True" / "config.json").read_text())
-    assert config["protocol"]["refine"]["polish"]["fresh_starts"] and not config["protocol"]["refine"]["fresh_starts"]
-    fixed, fresh = (pd.read_csv(tmp_path / str(f) / "refine.csv") for f in (False, True))
-    first = [rows[(rows.phase != "polish") | (rows["round"] == 0)] for rows in (fixed, fresh)]
-    pd.testing.assert_frame_equal(*first)  # the same climbs up to the polish's second round
-    second = [rows[(rows.phase == "polish") & (rows["round"] == 1)].reset_index(drop=True) for rows in (fixed, fresh)]
-    assert len(second[0]) == len(second[1]) == len(OA_STATES) * len(ACTIONS)
+        polish_spec = dataclasses.replace(protocol.refine.polish, rounds=2, starts=1, steps=150, fresh_starts=fresh and climb == "polish")
+        refine_spec = dataclasses.replace(protocol.refine, rounds=2, polish=polish_spec, fresh_starts=fresh and climb == "refine")
+        train(dataclasses.replace(protocol, refine=refine_spec), seed=4, out_dir=tmp_path / str(fresh), progress=False)
+        runs[fresh] = pd.read_csv(tmp_path / str(fresh) / "refine.csv")
+    config = json.loads((tmp_path / "True" / "config.json").read_text())["protocol"]["refine"]
+    assert (config["fresh_starts"], config["polish"]["fresh_starts"]) == (climb == "refine", climb == "polish")
+    phase = "round" if climb == "refine" else "polish"
+    before = [rows.iloc[:rows.index[(rows.phase == phase) & (rows["round"] == 1)][0]] for rows in runs.values()]
+    pd.testing.assert_frame_equal(*before)  # the same climbs up to the second round
+    second = [rows[(rows.phase == phase) & (rows["round"] == 1)].reset_index(drop=True) for rows in runs.values()]
+    assert len(second[0]) == len(second[1]) >= len(ACTIONS)
     assert not second[0].score.equals(second[1].score)  # scored on other starts
