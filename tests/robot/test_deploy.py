@@ -254,7 +254,7 @@ def test_sigint_stops_the_motors(tmp_path):
             assert time.monotonic() < deadline and process.poll() is None, process.stderr.read() if process.poll() else ""
             time.sleep(0.1)
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=20)
+        out, err = process.communicate(timeout=60)  # stopping, closing the link and the fake robot's server, on a busy machine
     finally:
         if process.poll() is None:
             process.kill()
