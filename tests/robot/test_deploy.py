@@ -246,15 +246,17 @@ def test_sigint_stops_the_motors(tmp_path):
     turn_away_table(tmp_path)
     command = [sys.executable, "-m", "marl_robobo", "deploy", str(tmp_path), "--robot", "sim:oa_walls", "--steps",
                "100000", "--speed", "2", "--log", str(tmp_path / "log")]  # fmt: skip
+    # Ctrl-C as from a terminal: a test runner's worker may ignore SIGINT, and a child inherits that.
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env={**os.environ, "PYTHONUNBUFFERED": "1"})  # fmt: skip
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     try:
         deadline = time.monotonic() + 30
         while not (tmp_path / "log" / "deploy.csv").exists() or (tmp_path / "log" / "deploy.csv").stat().st_size < 500:
             assert time.monotonic() < deadline and process.poll() is None, process.stderr.read() if process.poll() else ""
             time.sleep(0.1)
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=60)  # stopping, closing the link and the fake robot's server, on a busy machine
+        out, err = process.communicate(timeout=20)
     finally:
         if process.poll() is None:
             process.kill()
