@@ -26,7 +26,6 @@ import dataclasses
 import json
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from marl_robobo.analysis.stats import bootstrap, bootstrap_difference, seeds_phrase

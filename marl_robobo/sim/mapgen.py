@@ -90,8 +90,8 @@ def _draw(spec: GeneratorSpec, kind: str, rng: np.random.Generator, width: float
         record = CylinderSpec(x=x, y=y, radius=float(rng.uniform(spec.post_radius_min, spec.post_radius_max)), colour="blue")
         return [record], [geometry.spec_outline(record)]
     if kind == "crate":
-        w, l = rng.uniform(spec.crate_min, spec.crate_max, size=2)
-        record = BoxSpec(x=x, y=y, width=float(w), length=float(l), angle_deg=math.degrees(angle), colour="blue")
+        crate_width, crate_length = rng.uniform(spec.crate_min, spec.crate_max, size=2)
+        record = BoxSpec(x=x, y=y, width=float(crate_width), length=float(crate_length), angle_deg=math.degrees(angle), colour="blue")
         return [record], [geometry.spec_outline(record)]
     if kind == "wall":
         half = rng.uniform(spec.wall_min, spec.wall_max) / 2

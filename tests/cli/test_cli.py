@@ -5,7 +5,6 @@ import sys
 
 import imageio.v3 as iio
 import pandas as pd
-import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
