@@ -28,6 +28,8 @@ def run_chase_epoch(
     metrics row per agent."""
     drivers = drivers or {}
     observations, infos = env.reset(seed=seed)
+    for learner in learners.values():
+        learner.begin_episode()
     role = {a: a.split("_")[0] for a in env.possible_agents}
     learns = {a: role[a] in learning_sides for a in env.possible_agents}
     eps = {a: epsilon if learns[a] else 1.0 if role[a] in random_sides else 0.0 for a in env.possible_agents}

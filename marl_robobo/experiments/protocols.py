@@ -55,6 +55,7 @@ class LearningSpec:
     alpha: float = 0.1
     gamma: float = 0.9
     update_rule: Literal["standard", "paper_literal"] = "standard"
+    trace_decay: float = 0.0  # SARSA(lambda)'s lambda, 0 to 1 (0: one-step SARSA); sarsa only
 
 
 @dataclass(frozen=True)
@@ -186,6 +187,12 @@ def check_protocol(protocol: Protocol) -> None:
         raise ScenarioError(source, "learning.alpha", "a learning rate in (0, 1]", alpha)
     if not 0 <= gamma <= 1:
         raise ScenarioError(source, "learning.gamma", "a discount in [0, 1]", gamma)
+    trace_decay = protocol.learning.trace_decay
+    if not 0 <= trace_decay <= 1:
+        raise ScenarioError(source, "learning.trace_decay", "a trace decay (lambda) in [0, 1]", trace_decay)
+    if trace_decay and (protocol.learning.algorithm != "sarsa" or protocol.learning.update_rule != "standard"):
+        raise ScenarioError(source, "learning.trace_decay", "0 unless algorithm = \"sarsa\" with the standard update rule: "
+                            "SARSA(lambda)'s traces", trace_decay)  # fmt: skip
     if protocol.evaluation.epsilon and protocol.task == "predator_prey":
         raise ScenarioError(source, "evaluation.epsilon", "none for predator-prey: a dithering evaluation is for the single-robot tasks",
                             protocol.evaluation.epsilon)  # fmt: skip

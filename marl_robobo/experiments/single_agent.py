@@ -11,6 +11,7 @@ def run_epoch(env: RoboboTaskEnv, agent: QLearningAgent, epsilon: float, seed: i
     """One epoch (an episode of up to the env's max_steps): act, learn, and count."""
     metrics = EpochMetrics()
     state, info = env.reset(seed=seed)
+    agent.begin_episode()
     metrics.start(env.drawn_reality)
     action = agent.act(state, epsilon)
     while True:

@@ -36,8 +36,9 @@ def make_agent(protocol: Protocol, task: str, states, actions, table: QTable | N
     else:
         table.check_fits(task, states, actions)
     spec = protocol.learning
-    cls = SarsaAgent if spec.algorithm == "sarsa" else QLearningAgent
-    return cls(table, spec.alpha, spec.gamma, spec.update_rule)
+    if spec.algorithm == "sarsa":
+        return SarsaAgent(table, spec.alpha, spec.gamma, spec.update_rule, trace_decay=spec.trace_decay)
+    return QLearningAgent(table, spec.alpha, spec.gamma, spec.update_rule)
 
 
 def table_metadata(protocol: Protocol, seed: int, epochs: int, env, agent: str = SINGLE) -> dict:

@@ -12,6 +12,18 @@ Q(s, a) twice (a typo, kept only for faithful reproduction)::
 SARSA uses the action actually taken next, ``Q(s', a')``, in place of the max. A terminal
 step bootstraps from nothing. Actions are chosen epsilon-greedily; ties between equal
 values are broken at random with the agent's generator.
+
+SARSA(lambda) (``trace_decay`` lambda > 0) carries each error back along the episode with
+replacing eligibility traces (Singh and Sutton 1996), cleared at every episode's start::
+
+    delta = r + gamma * Q(s', a') - Q(s, a)
+    e(s, .) <- 0;  e(s, a) <- 1
+    Q <- Q + alpha * delta * e;  e <- gamma * lambda * e
+
+Where states alias situations that need different actions, a one-step value learns from
+what follows one visit only; with traces the return of the whole visit reaches it, and
+SARSA(lambda) finds good memoryless policies where one-step Q-learning does not (Loch and
+Singh 1998).
 """
 
 from __future__ import annotations
@@ -100,6 +112,9 @@ class QLearningAgent:
     def q(self) -> np.ndarray:
         return self.table.values
 
+    def begin_episode(self) -> None:
+        """An episode starts: nothing carries over from the last one (see :class:`SarsaAgent`)."""
+
     def act(self, state: int, epsilon: float = 0.0) -> int:
         """Epsilon-greedy: a uniformly random action with probability epsilon, else the greedy one."""
         return epsilon_greedy_action(self.q[state], epsilon, self.rng)
@@ -123,10 +138,36 @@ class QLearningAgent:
 
 
 class SarsaAgent(QLearningAgent):
-    """On-policy TD control: bootstraps from the next action the agent actually takes."""
+    """On-policy TD control: bootstraps from the next action the agent actually takes; with
+    ``trace_decay`` (lambda, 0 to 1), SARSA(lambda) with replacing traces (see the module's
+    docstring). Call :meth:`begin_episode` at every episode's start."""
 
     algorithm = "sarsa"
 
+    def __init__(self, table: QTable, alpha: float = 0.1, gamma: float = 0.9, update_rule: str = "standard",
+                 rng: np.random.Generator | None = None, trace_decay: float = 0.0):  # fmt: skip
+        super().__init__(table, alpha, gamma, update_rule, rng)
+        if not 0.0 <= trace_decay <= 1.0:
+            raise ValueError(f"trace_decay must be in [0, 1], got {trace_decay}")
+        if trace_decay and update_rule != "standard":
+            raise ValueError(f"eligibility traces need the standard update rule, got {update_rule!r}")
+        self.trace_decay = trace_decay
+        self._traces = np.zeros_like(table.values) if trace_decay else None
+        if trace_decay:
+            table.hyperparameters["trace_decay"] = trace_decay
+
+    def begin_episode(self) -> None:
+        if self._traces is not None:
+            self._traces[:] = 0.0
+
     def update(self, state: int, action: int, reward: float, next_state: int, terminal: bool, next_action: int) -> float:
         bootstrap = 0.0 if terminal else self.gamma * self.q[next_state, next_action]
-        return self._apply(state, action, reward + bootstrap)
+        if self._traces is None:
+            return self._apply(state, action, reward + bootstrap)
+        error = reward + bootstrap - self.q[state, action]
+        traces = self._traces
+        traces[state] = 0.0
+        traces[state, action] = 1.0
+        self.q[...] += self.alpha * error * traces
+        traces *= self.gamma * self.trace_decay
+        return float(error)

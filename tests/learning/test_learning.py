@@ -51,6 +51,39 @@ def test_sarsa_bootstraps_from_the_action_taken():
     assert q.values[0, 0] == pytest.approx(0.1 * (1.0 + 0.9 * 1.0))
 
 
+def test_sarsa_lambda_carries_errors_back_along_replacing_traces():
+    q = table()
+    agent = SarsaAgent(q, alpha=0.5, gamma=0.9, trace_decay=0.8)
+    agent.begin_episode()
+    agent.update(0, 0, 1.0, 1, False, next_action=1)  # error 1: Q(0,0) 0.5; its trace 1 -> 0.72
+    agent.update(1, 1, 2.0, 0, False, next_action=2)  # error 2 reaches (0,0) at 0.72: + 0.72; Q(1,1) 1.0
+    assert q.values[0, 0] == pytest.approx(1.22) and q.values[1, 1] == pytest.approx(1.0)
+    # Back in state 0 with another action: (0,0)'s trace is replaced, (1,1)'s (0.72) is not.
+    agent.update(0, 1, 1.0, 1, True, next_action=0)  # error 1 - 0
+    assert q.values[0, 0] == pytest.approx(1.22) and q.values[0, 1] == pytest.approx(0.5)
+    assert q.values[1, 1] == pytest.approx(1.0 + 0.5 * 0.72)
+    # A new episode carries nothing over: only the pair updated moves.
+    before = q.values.copy()
+    agent.begin_episode()
+    agent.update(1, 2, 1.0, 0, True, next_action=0)
+    changed = np.argwhere(q.values != before).tolist()
+    assert changed == [[1, 2]] and q.values[1, 2] == pytest.approx(0.5)
+    assert q.hyperparameters["trace_decay"] == 0.8
+
+
+def test_sarsa_without_traces_is_one_step_sarsa():
+    steps = [(0, 0, 1.0, 1, False, 1), (1, 1, 2.0, 0, False, 2), (0, 2, -1.0, 1, True, 0)]
+    plain, zero = table(), table()
+    one, none = SarsaAgent(plain, alpha=0.3, gamma=0.9), SarsaAgent(zero, alpha=0.3, gamma=0.9, trace_decay=0.0)
+    for step in steps:
+        one.update(*step), none.update(*step)
+    assert np.array_equal(plain.values, zero.values) and "trace_decay" not in zero.hyperparameters
+    with pytest.raises(ValueError, match="trace_decay"):
+        SarsaAgent(table(), trace_decay=1.5)
+    with pytest.raises(ValueError, match="standard update rule"):
+        SarsaAgent(table(), update_rule="paper_literal", trace_decay=0.5)
+
+
 def test_ties_are_broken_at_random_with_the_given_generator():
     agent = QLearningAgent(table(), rng=np.random.default_rng(0))
     picks = [agent.act(0) for _ in range(300)]

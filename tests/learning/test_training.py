@@ -59,6 +59,22 @@ def test_resume_after_an_interruption_ends_as_an_uninterrupted_run(tmp_path):
     assert np.array_equal(a, b)
 
 
+def test_sarsa_lambda_trains_and_resumes_bit_for_bit(tmp_path):
+    base = tiny("foraging")
+    protocol = dataclasses.replace(base, learning=dataclasses.replace(base.learning, algorithm="sarsa", trace_decay=0.9))
+    whole = train(protocol, seed=5, out_dir=tmp_path / "whole", progress=False)
+    train(protocol, seed=5, out_dir=tmp_path / "cut", progress=False, stop_after=1)
+    resumed = train(protocol, seed=5, out_dir=tmp_path / "cut", progress=False)
+    pd.testing.assert_frame_equal(whole, resumed)
+    a, b = (QTable.load(tmp_path / d / "q_table.json") for d in ("whole", "cut"))
+    assert np.array_equal(a.values, b.values) and a.hyperparameters["trace_decay"] == 0.9
+    plain = QTable.load(tmp_path / "whole" / "q_table.json")
+    one_step = train(dataclasses.replace(protocol, learning=dataclasses.replace(protocol.learning, trace_decay=0.0)), seed=5,
+                     out_dir=tmp_path / "one_step", progress=False)  # fmt: skip
+    assert len(one_step) == len(whole)
+    assert not np.array_equal(plain.values, QTable.load(tmp_path / "one_step" / "q_table.json").values)
+
+
 def test_resuming_another_configuration_is_refused(tmp_path):
     train(tiny(), seed=0, out_dir=tmp_path, progress=False, stop_after=1)
     with pytest.raises(ValueError, match="another configuration"):
