@@ -151,9 +151,9 @@ class SarsaAgent(QLearningAgent):
             raise ValueError(f"trace_decay must be in [0, 1], got {trace_decay}")
         if trace_decay and update_rule != "standard":
             raise ValueError(f"eligibility traces need the standard update rule, got {update_rule!r}")
-        self.trace_decay = trace_decay
-        self._traces = np.zeros_like(table.values) if trace_decay else None
+        self.trace_decay, self._traces = trace_decay, None
         if trace_decay:
+            self._traces = np.zeros_like(table.values)
             table.hyperparameters["trace_decay"] = trace_decay
 
     def begin_episode(self) -> None:

@@ -76,7 +76,8 @@ def test_sarsa_without_traces_is_one_step_sarsa():
     plain, zero = table(), table()
     one, none = SarsaAgent(plain, alpha=0.3, gamma=0.9), SarsaAgent(zero, alpha=0.3, gamma=0.9, trace_decay=0.0)
     for step in steps:
-        one.update(*step), none.update(*step)
+        one.update(*step)
+        none.update(*step)
     assert np.array_equal(plain.values, zero.values) and "trace_decay" not in zero.hyperparameters
     with pytest.raises(ValueError, match="trace_decay"):
         SarsaAgent(table(), trace_decay=1.5)

@@ -68,11 +68,10 @@ def test_sarsa_lambda_trains_and_resumes_bit_for_bit(tmp_path):
     pd.testing.assert_frame_equal(whole, resumed)
     a, b = (QTable.load(tmp_path / d / "q_table.json") for d in ("whole", "cut"))
     assert np.array_equal(a.values, b.values) and a.hyperparameters["trace_decay"] == 0.9
-    plain = QTable.load(tmp_path / "whole" / "q_table.json")
     one_step = train(dataclasses.replace(protocol, learning=dataclasses.replace(protocol.learning, trace_decay=0.0)), seed=5,
                      out_dir=tmp_path / "one_step", progress=False)  # fmt: skip
     assert len(one_step) == len(whole)
-    assert not np.array_equal(plain.values, QTable.load(tmp_path / "one_step" / "q_table.json").values)
+    assert not np.array_equal(a.values, QTable.load(tmp_path / "one_step" / "q_table.json").values)
 
 
 def test_resuming_another_configuration_is_refused(tmp_path):
