@@ -49,6 +49,14 @@ undo on starts that do not favour it, though fresh noise makes changes of its ow
 ``foraging_general`` each round changed more states than the last: see the README). The rows'
 ``round`` tells which starts scored them.
 
+With ``symmetrize = N`` in ``[refine.polish]``, a last check follows the polish: the robot is
+left-right symmetric, and where two mirror-image states take actions that are not mirror
+images (``target_far_left`` ``up_left`` but ``target_far_right`` ``forwards``), one of the
+two is likely the worse. The policy and its two symmetric versions (each state's action,
+mirrored, given to the other) are scored over N start poses (and maps) of their own, more
+than a climb can afford for each of its candidates, and the best is kept: three policies a
+pair, where a mirrored climb compares six at every state (see :func:`symmetrize`).
+
 A policy's score is what the task aims at: for obstacle avoidance, the share of the free cells
 it covers, for foraging, the food it eats per step (``foraging_measure = "food_per_step"``) or
 how soon it has eaten all of it (``"steps_to_all_food"``, or ``"log_steps_to_all_food"``: see
@@ -122,6 +130,7 @@ class PolishSpec(RolloutSpec):
 
     starts: int = _positive_count(16)
     steps: int = _positive_count(1000)
+    symmetrize: int = field(default=0, metadata={"min": 0, "strict": False})  # start poses of a last symmetry check (0: none)
 
 
 @dataclass(frozen=True)
@@ -311,6 +320,45 @@ def polish(table: QTable, scorer: PolicyScorer, rounds: int, bar=None, mirror: b
     polished.metadata["refined"] = {**table.metadata["refined"],
                                     "polish": {"score_before": before, "score": scorer(polished.values.argmax(axis=1))}}  # fmt: skip
     return polished, pd.DataFrame(rows)
+
+
+def symmetrize(table: QTable, scorer: PolicyScorer, bar=None) -> tuple[QTable, pd.DataFrame]:
+    """The symmetry check (see the module's docstring): for each pair of mirror-image states
+    whose actions are not mirror images, in the table's order, the policy and its two
+    symmetric versions (each state's action, mirrored, given to the other) are scored on
+    ``scorer``'s rollouts, and the best is kept (the policy as it is unless another scores
+    strictly more). A state that changes takes its new action a float step above its row's
+    best. Returns the table and one row per scored policy (phase ``"symmetrize"``, the pair's
+    states and actions joined by "/"). Its ``refined`` metadata gains ``symmetrize``: the
+    scores before and after, on ``scorer``'s rollouts, and the states changed."""
+    values, states, actions = table.values.copy(), table.states, table.actions
+    policy = values.argmax(axis=1)
+    twin, flip = mirror_pairs(states), mirror_pairs(actions)
+    allowed = scorer._allowed or [range(len(actions))] * len(states)
+    before, rows, changed = scorer(policy), [], {}
+    for s, m in ((s, m) for s, m in enumerate(twin) if m > s):
+        if flip[policy[s]] == policy[m]:
+            continue
+        candidates = [policy]
+        for source, target in ((s, m), (m, s)):  # the target takes the source's action, mirrored
+            if flip[policy[source]] in allowed[target]:
+                candidates.append(policy.copy())
+                candidates[-1][target] = flip[policy[source]]
+        scores = [scorer(c) for c in candidates]
+        rows += [{"phase": "symmetrize", "restart": table.metadata.get("refined", {}).get("from_restart", 0), "round": -1,
+                  "state": f"{states[s]}/{states[m]}", "action": f"{actions[c[s]]}/{actions[c[m]]}", "score": score}
+                 for c, score in zip(candidates, scores)]  # fmt: skip
+        best = int(np.argmax(scores))  # the first of equals: the policy as it is
+        if best:
+            target = m if candidates[best][m] != policy[m] else s
+            policy = candidates[best]
+            values[target, policy[target]] = np.nextafter(values[target].max(), np.inf)
+            changed[states[target]] = actions[policy[target]]
+        if bar is not None:
+            bar.update()
+    metadata = dict(table.metadata)
+    metadata["refined"] = {**metadata.get("refined", {}), "symmetrize": {"score_before": before, "score": scorer(policy), "changed": changed}}
+    return QTable(table.task, states, actions, values, dict(table.hyperparameters), metadata), pd.DataFrame(rows)
 
 
 def _geometric_mean(values) -> float:

@@ -21,7 +21,7 @@ import pandas as pd
 
 from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
 from marl_robobo.experiments.protocols import Protocol, make_env, refined_agent
-from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, RefineSpec, polish, refine
+from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, RefineSpec, polish, refine, symmetrize
 from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, locked, open_run, table_file
 from marl_robobo.experiments.single_agent import run_epoch
 from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
@@ -260,6 +260,9 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
                                  _confirmation(protocol, spec.polish, seed, 94), _fresh(protocol, spec.polish, seed, 92))  # fmt: skip
         bar.close()
         comparisons = pd.concat([comparisons, polished], ignore_index=True)
+    if spec.polish.symmetrize:  # after the polish, on start poses (and maps) of its own
+        table, checked = symmetrize(table, _scorer(protocol, dataclasses.replace(spec.polish, starts=spec.polish.symmetrize), seed, 95))
+        comparisons = pd.concat([comparisons, checked], ignore_index=True)
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0], agent))
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
     _commit(run, protocol.total_epochs, {agent: table}, metrics.to_dict("records"), refined=True)

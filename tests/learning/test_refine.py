@@ -11,7 +11,7 @@ from marl_robobo.analysis import load_runs
 from marl_robobo.envs.single_agent import ObstacleAvoidanceEnv
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.envs.predator_prey_v0 import parallel_env
-from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, mirror_label, mirror_pairs, polish, refine
+from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, mirror_label, mirror_pairs, polish, refine, symmetrize
 from marl_robobo.experiments.runs import load_tables
 from marl_robobo.experiments.training import train
 from marl_robobo.learning import QTable
@@ -199,6 +199,54 @@ def test_a_mirrored_climb_moves_a_state_with_its_mirror_image(start):
         assert np.count_nonzero(row == row.max()) == 1
 
 
+# object_left drives on (forwards) where object_right turns away (up_left, whose mirror image is
+# up_right): the one pair whose actions are not mirror images
+LOPSIDED = ["back_left", "forwards", "up_left", "forwards", "forwards", "forwards", "forwards"]
+
+
+def test_the_symmetry_check_scores_a_lopsided_pair_and_its_two_mirrored_versions():
+    score = scorer(starts=3)
+    checked, rows = symmetrize(table_of(LOPSIDED), score)
+    versions = {"forwards/up_left": LOPSIDED,  # as it is, then each side's action mirrored onto the other
+                "forwards/forwards": LOPSIDED[:2] + ["forwards"] + LOPSIDED[3:],
+                "up_right/up_left": LOPSIDED[:1] + ["up_right"] + LOPSIDED[2:]}  # fmt: skip
+    assert list(rows.phase) == ["symmetrize"] * 3 and set(rows.state) == {"object_left/object_right"}
+    assert list(rows.action) == list(versions)
+    scores = {v: score(indices(policy)) for v, policy in versions.items()}
+    assert dict(zip(rows.action, rows.score)) == scores
+    best = max(scores, key=scores.get)
+    assert len(set(scores.values())) == 3 and best != "forwards/up_left"  # the check has a change to make here
+    assert [checked.greedy_policy()[s] for s in OA_STATES] == versions[best]
+    info = checked.metadata["refined"]["symmetrize"]
+    assert info["score_before"] == scores["forwards/up_left"] and info["score"] == scores[best]
+    assert len(info["changed"]) == 1 and symmetric([checked.greedy_policy()[s] for s in OA_STATES])
+    for row in checked.values:
+        assert np.count_nonzero(row == row.max()) == 1
+
+
+def test_the_symmetry_check_leaves_a_symmetric_table_as_it_is():
+    table = table_of(AVOIDING)
+    checked, rows = symmetrize(table, scorer())
+    assert rows.empty and np.array_equal(checked.values, table.values)
+    assert checked.metadata["refined"]["symmetrize"]["changed"] == {}
+
+
+def test_a_protocol_checks_its_polished_table_for_symmetry_on_starts_of_their_own(tmp_path):
+    protocol = tiny_refined()
+    polish_spec = dataclasses.replace(protocol.refine.polish, rounds=1, starts=1, symmetrize=2)
+    protocol = dataclasses.replace(protocol, refine=dataclasses.replace(protocol.refine, polish=polish_spec))
+    train(protocol, seed=4, out_dir=tmp_path / "run", progress=False)
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["protocol"]["refine"]["polish"]["symmetrize"] == 2
+    table = QTable.load(tmp_path / "run" / "q_table.json")
+    info = table.metadata["refined"]["symmetrize"]
+    assert info["score"] >= info["score_before"]
+    rows = pd.read_csv(tmp_path / "run" / "refine.csv")
+    checked = rows[rows.phase == "symmetrize"]
+    assert set(checked.state) <= {"object_left/object_right", "object_back_left/object_back_right"}
+    assert len(info["changed"]) <= checked.state.nunique() <= len(checked) / 2
+
+
 def test_a_polished_run_keeps_its_polish_in_the_table_and_refine_csv(tmp_path):
     protocol = tiny_refined()
     protocol = dataclasses.replace(protocol, refine=dataclasses.replace(
@@ -338,6 +386,7 @@ def test_a_refined_chase_keeps_the_predators_table_and_resumes_as_an_uninterrupt
     ('mirror = "yes"', "refine.mirror"),
     ('polish = { rounds = 1, confirm = -4 }', "refine.polish.confirm"),
     ('polish = { rounds = 2, fresh_starts = 1 }', "refine.polish.fresh_starts"),
+    ('polish = { rounds = 1, symmetrize = -8 }', "refine.polish.symmetrize"),
 ])  # fmt: skip
 def test_bad_refine_options_name_the_key(tmp_path, refine, key):
     path = tmp_path / "bad.toml"
