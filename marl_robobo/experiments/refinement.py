@@ -4,9 +4,10 @@ The paper's 7 obstacle states alias situations that need different actions, and 
 value cannot tell an action that is fine once from one that fails when it is repeated every
 time the state comes back: Q-learning over them often ends with a greedy policy that shuttles
 in front of a wall, or that is caught in a loop of contacts from some start poses. In foraging,
-food close in front leaves the camera's view just before the robot touches it and becomes
-"object front", where backing off is right for a wall: many runs learn to hover in front of
-food instead of eating it. A rollout of the whole greedy policy sees all of these. A
+food close in front can leave the camera's view just before the robot touches it (the IR
+sensors do not see food), and the robot is then in "last seen left" or "right", where turning
+back is right for food that left the view at a side: many runs learn to hover in front of food
+instead of eating it. A rollout of the whole greedy policy sees all of these. A
 protocol's ``[refine]`` table turns this on:
 
 1. ``restarts`` Q-learning runs of the protocol's stages (restart 0 with the run's own seed),
@@ -328,15 +329,18 @@ def symmetrize(table: QTable, scorer: PolicyScorer, bar=None) -> tuple[QTable, p
     symmetric versions (each state's action, mirrored, given to the other) are scored on
     ``scorer``'s rollouts, and the best is kept (the policy as it is unless another scores
     strictly more). A state that changes takes its new action a float step above its row's
-    best. Returns the table and one row per scored policy (phase ``"symmetrize"``, the pair's
-    states and actions joined by "/"). Its ``refined`` metadata gains ``symmetrize``: the
-    scores before and after, on ``scorer``'s rollouts, and the states changed."""
+    best; ``bar``, if given, moves on at every pair. Returns the table and one row per scored
+    policy (phase ``"symmetrize"``, the pair's states and actions joined by "/"). Its
+    ``refined`` metadata gains ``symmetrize``: the scores before and after, on ``scorer``'s
+    rollouts, and the states changed."""
     values, states, actions = table.values.copy(), table.states, table.actions
     policy = values.argmax(axis=1)
-    twin, flip = mirror_pairs(states), mirror_pairs(actions)
+    flip = mirror_pairs(actions)
     allowed = scorer._allowed or [range(len(actions))] * len(states)
     before, rows, changed = scorer(policy), [], {}
-    for s, m in ((s, m) for s, m in enumerate(twin) if m > s):
+    for s, m in mirror_pair_indices(states):
+        if bar is not None:
+            bar.update()
         if flip[policy[s]] == policy[m]:
             continue
         candidates = [policy]
@@ -354,8 +358,6 @@ def symmetrize(table: QTable, scorer: PolicyScorer, bar=None) -> tuple[QTable, p
             policy = candidates[best]
             values[target, policy[target]] = np.nextafter(values[target].max(), np.inf)
             changed[states[target]] = actions[policy[target]]
-        if bar is not None:
-            bar.update()
     metadata = dict(table.metadata)
     metadata["refined"] = {**metadata.get("refined", {}), "symmetrize": {"score_before": before, "score": scorer(policy), "changed": changed}}
     return QTable(table.task, states, actions, values, dict(table.hyperparameters), metadata), pd.DataFrame(rows)
@@ -392,6 +394,12 @@ def mirror_pairs(labels: tuple[str, ...]) -> list[int]:
     if missing:
         raise ValueError(f"no mirror image for {missing} among {list(labels)}: a mirrored climb needs each left with its right")
     return [labels.index(mirror_label(label)) for label in labels]
+
+
+def mirror_pair_indices(labels: tuple[str, ...]) -> list[tuple[int, int]]:
+    """The (state, its mirror image) index pairs of ``labels`` that are not their own mirror
+    image, each pair once, in order."""
+    return [(s, m) for s, m in enumerate(mirror_pairs(labels)) if m > s]
 
 
 def _ascend(base: QTable, restart: int, scorer: PolicyScorer, rounds: int, rows: list, phase: str = "round", bar=None,

@@ -21,7 +21,7 @@ import pandas as pd
 
 from marl_robobo.experiments.chase import learning_sides, run_chase_epoch
 from marl_robobo.experiments.protocols import Protocol, make_env, refined_agent
-from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, RefineSpec, polish, refine, symmetrize
+from marl_robobo.experiments.refinement import ChaseScorer, PolicyScorer, RefineSpec, mirror_pair_indices, polish, refine, symmetrize
 from marl_robobo.experiments.runs import SINGLE, RunDirectory, epoch_seed, jsonable, load_tables, locked, open_run, table_file
 from marl_robobo.experiments.single_agent import run_epoch
 from marl_robobo.learning import QLearningAgent, QTable, SarsaAgent
@@ -261,7 +261,10 @@ def _train_refined(protocol: Protocol, seed: int, run: RunDirectory, resume: boo
         bar.close()
         comparisons = pd.concat([comparisons, polished], ignore_index=True)
     if spec.polish.symmetrize:  # after the polish, on start poses (and maps) of its own
-        table, checked = symmetrize(table, _scorer(protocol, dataclasses.replace(spec.polish, starts=spec.polish.symmetrize), seed, 95))
+        bar = tqdm(total=len(mirror_pair_indices(table.states)), desc=f"{protocol.name} seed {seed} checking symmetry", unit="pair",
+                   disable=not progress, file=sys.stderr, leave=False)  # fmt: skip
+        table, checked = symmetrize(table, _scorer(protocol, dataclasses.replace(spec.polish, starts=spec.polish.symmetrize), seed, 95), bar)
+        bar.close()
         comparisons = pd.concat([comparisons, checked], ignore_index=True)
     table.metadata.update(table_metadata(protocol, seed, protocol.total_epochs, scorer.envs[0], agent))
     write_text_atomic(run.path / "refine.csv", comparisons.to_csv(index=False))
