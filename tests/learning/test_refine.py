@@ -240,11 +240,14 @@ def test_a_protocol_checks_its_polished_table_for_symmetry_on_starts_of_their_ow
     assert config["protocol"]["refine"]["polish"]["symmetrize"] == 2
     table = QTable.load(tmp_path / "run" / "q_table.json")
     info = table.metadata["refined"]["symmetrize"]
-    assert info["score"] >= info["score_before"]
     rows = pd.read_csv(tmp_path / "run" / "refine.csv")
     checked = rows[rows.phase == "symmetrize"]
+    assert len(checked) and (checked.groupby("state").size() == 3).all()  # this seed's polish leaves lopsided pairs
     assert set(checked.state) <= {"object_left/object_right", "object_back_left/object_back_right"}
-    assert len(info["changed"]) <= checked.state.nunique() <= len(checked) / 2
+    greedy = table.greedy_policy()
+    for pair, versions in checked.groupby("state", sort=False):  # each pair kept its best version, the first of equals
+        assert "/".join(greedy[s] for s in pair.split("/")) == versions.action.iloc[int(np.argmax(versions.score.to_numpy()))]
+    assert info["score"] >= info["score_before"] and len(info["changed"]) <= checked.state.nunique()
 
 
 def test_a_polished_run_keeps_its_polish_in_the_table_and_refine_csv(tmp_path):
