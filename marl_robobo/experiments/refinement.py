@@ -338,6 +338,7 @@ def symmetrize(table: QTable, scorer: PolicyScorer, bar=None) -> tuple[QTable, p
     flip = mirror_pairs(actions)
     allowed = scorer._allowed or [range(len(actions))] * len(states)
     before, rows, changed = scorer(policy), [], {}
+    restart = table.metadata.get("refined", {}).get("from_restart", 0)
     for s, m in mirror_pair_indices(states):
         if bar is not None:
             bar.update()
@@ -349,9 +350,8 @@ def symmetrize(table: QTable, scorer: PolicyScorer, bar=None) -> tuple[QTable, p
                 candidates.append(policy.copy())
                 candidates[-1][target] = flip[policy[source]]
         scores = [scorer(c) for c in candidates]
-        rows += [{"phase": "symmetrize", "restart": table.metadata.get("refined", {}).get("from_restart", 0), "round": -1,
-                  "state": f"{states[s]}/{states[m]}", "action": f"{actions[c[s]]}/{actions[c[m]]}", "score": score}
-                 for c, score in zip(candidates, scores)]  # fmt: skip
+        rows += [{"phase": "symmetrize", "restart": restart, "round": -1, "state": f"{states[s]}/{states[m]}",
+                  "action": f"{actions[c[s]]}/{actions[c[m]]}", "score": score} for c, score in zip(candidates, scores)]  # fmt: skip
         best = int(np.argmax(scores))  # the first of equals: the policy as it is
         if best:
             target = m if candidates[best][m] != policy[m] else s
