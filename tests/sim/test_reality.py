@@ -1,6 +1,7 @@
 """Reality profiles: each perturbation alone does what its name says, nominal changes nothing,
 same seed gives the same draws, and bad profiles are refused with the file and the key."""
 
+import dataclasses
 import math
 
 import cv2
@@ -22,7 +23,7 @@ from marl_robobo.sim.reality import (
     load_reality,
     parse_reality,
 )  # fmt: skip
-from marl_robobo.sim.sensors import max_reading
+from marl_robobo.sim.sensors import ir_readings, max_reading
 
 FRONT_C = IR_NAMES.index("FrontC")
 
@@ -75,6 +76,61 @@ def test_nominal_env_trajectory_is_unchanged():
 def test_builtin_profiles_load_and_only_nominal_is_nominal():
     assert set(builtin_profiles()) >= {"nominal", "robobo_hardware", "stress"}
     assert [load_reality(n).is_nominal for n in ("nominal", "robobo_hardware", "stress")] == [True, False, False]
+
+
+# --------------------------------------------------------------------------- one channel each
+
+#: A value away from the default for every field of a profile. A field added to a section
+#: without one here fails the test below.
+LONE_VALUES = {
+    "actuation": {"left_gain": 0.8, "right_gain": 0.8, "dead_zone": 15.0, "saturation": 50.0, "force_std": 1.0,
+                  "torque_std": 0.05, "latency": 2 / 30, "period_jitter": 0.04, "blocking_early": 0.1},
+    "ir": {"response": "hardware", "gain": 0.5, "gain_spread": 0.2, "offset": 3.0, "offset_spread": 3.0,
+           "noise_near": 0.01, "noise_far": 0.05, "noise_abs": 2.0, "band": 15.0, "status_period": 0.4,
+           "dead": ("FrontC",), "stuck": ("FrontR",), "dead_probability": 1.0, "integer": True},
+    "camera": {"hue_shift": 10.0, "saturation_gain": 0.5, "exposure_gain": 0.7, "blur": 1.0, "pixel_noise": 5.0,
+               "jpeg_quality": 50, "frame_delay": 1, "drop_probability": 0.5, "tilt_offset_deg": 5.0},
+}  # fmt: skip
+RECORDS = {"actuation": ActuationReality, "ir": IRReality, "camera": CameraReality}
+FIELDS = [(section, f.name) for section, record in RECORDS.items() for f in dataclasses.fields(record)]
+# Slow turns both ways (one under a 15-unit dead zone), a push into the red cylinder (past a
+# saturation of 50), a stop and a reverse: the IR readings and the frames change at every step.
+SWEEP = [(10, -10), (10, -10), (-20, 20), (-20, 20), (-20, 20), (60, 70), (0, 0), (-60, -60), (25, -25), (25, -25)]
+
+
+def sweep(make_scenario, reality=NOMINAL):
+    """Per step of SWEEP: the pose, the IR readings and the frame the world gives, and the
+    readings and frame that the nominal sensing gives at that pose."""
+    sc = make_scenario(
+        '[[cylinders]]\nx = 1.16\ny = 1.03\nradius = 0.03\ncolour = "red"\n'
+        '[[cylinders]]\nx = 1.35\ny = 0.9\nradius = 0.05\ncolour = "green"',
+        robots='[[robots]]\nname = "r"\nstart = { x = 1.0, y = 1.0, heading_deg = 0 }',
+    )
+    world = World(sc, seed=2, reality=reality)
+    world.reset()
+    seen = []
+    for left, right in SWEEP:
+        world.set_wheels(0, left, right)
+        world.step()
+        at_pose = ir_readings(world.poses, world.scene, world.scenario.ir)[0][0], world.camera.render(world.poses, world.scene)[0]
+        seen.append((world.poses[0].copy(), world.ir().readings[0].copy(), world.camera_frames()[0].copy(), *at_pose))
+    return seen
+
+
+@pytest.mark.parametrize("section, name", FIELDS, ids=[f"{s}.{n}" for s, n in FIELDS])
+def test_each_perturbation_alone_changes_its_own_channel_and_nothing_else(make_scenario, section, name):
+    plain = sweep(make_scenario)
+    lone = sweep(make_scenario, profile(**{section: {name: LONE_VALUES[section][name]}}))
+    same = [[np.array_equal(a, b) for a, b in zip(p[:3], q[:3])] for p, q in zip(plain, lone)]  # pose, IR, frame
+    poses, readings, frames = (all(step[k] for step in same) for k in range(3))
+    if section == "actuation":
+        # The robot moves otherwise, and its readings and frames are the nominal ones of where it is.
+        assert not poses
+        assert all(np.array_equal(ir, ir_at) and np.array_equal(frame, frame_at) for _, ir, frame, ir_at, frame_at in lone)
+    elif section == "ir":
+        assert poses and frames and not readings
+    else:
+        assert poses and readings and not frames
 
 
 # --------------------------------------------------------------------------- actuation
@@ -294,6 +350,50 @@ def test_jpeg_blurs_the_blob_a_little(make_scenario):
     assert not np.array_equal(plain, jpeg)
     a, b = green_blob(plain), green_blob(jpeg)
     assert b is not None and abs(a.cx - b.cx) < 2.0 and 0.6 < b.area / a.area < 1.4
+
+
+def test_blur_softens_the_edges_and_keeps_the_blob_where_it_was(make_scenario):
+    plain = facing_food(make_scenario).camera_frames()[0]
+    blurred = facing_food(make_scenario, profile(camera={"blur": 1.0})).camera_frames()[0]
+    sharpest = lambda frame: int(np.abs(np.diff(frame.astype(int), axis=1)).max())  # noqa: E731
+    assert sharpest(blurred) < 0.7 * sharpest(plain)
+    assert np.abs(blurred.mean(axis=(0, 1)) - plain.mean(axis=(0, 1))).max() < 1.0  # light is spread, not lost
+    a, b = green_blob(plain), green_blob(blurred)
+    assert abs(a.cx - b.cx) < 0.5 and abs(a.cy - b.cy) < 0.5 and 0.7 < b.area / a.area < 1.3
+
+
+def test_pixel_noise_has_its_spread_and_is_fresh_in_every_frame(make_scenario):
+    still = facing_food(make_scenario).camera_frames()[0].astype(int)
+    world = facing_food(make_scenario, profile(camera={"pixel_noise": 5.0}))
+    unsaturated = (still > 30) & (still < 225)
+    noise, distinct = [], set()
+    for _ in range(20):  # the robot stands still: only the noise changes the frame
+        world.step()
+        frame = world.camera_frames()[0]
+        noise.append((frame.astype(int) - still)[unsaturated])
+        distinct.add(frame.tobytes())
+    noise = np.concatenate(noise)
+    assert abs(noise.mean()) < 0.2 and 4.7 < noise.std() < 5.3
+    assert len(distinct) >= 8
+
+
+def test_a_dropped_frame_repeats_the_last_one_delivered(make_scenario):
+    plain = facing_food(make_scenario)
+    dropping = facing_food(make_scenario, profile(camera={"drop_probability": 0.5}))
+    last, fresh, repeated = None, 0, 0
+    for _ in range(30):
+        for world in (plain, dropping):
+            world.set_wheels(0, 15, -15)  # a slow turn: every rendered frame is new
+            world.step()
+        rendered, delivered = plain.camera_frames()[0], dropping.camera_frames()[0].copy()
+        assert last is None or not np.array_equal(rendered, last)
+        if np.array_equal(delivered, rendered):
+            fresh += 1
+        else:
+            assert np.array_equal(delivered, last)
+            repeated += 1
+        last = delivered
+    assert fresh >= 8 and repeated >= 8
 
 
 def test_exposure_darkens_and_delay_returns_an_old_frame(make_scenario):
