@@ -104,7 +104,12 @@ class FakeRobobo:
         self.robot_id = robot_id  # None when the ports are given instead
         self.port = wire.control_port(robot_id) if robot_id is not None else (port or free_port_pair(host))
         self.video_port = self.port + wire.VIDEO_OFFSET
-        self.jpeg_quality = self.profile.camera.jpeg_quality or 80
+        # The stream is JPEG, as the robot's: at the profile's quality, or for a profile without
+        # JPEG (the phone's own is below what a 64 x 48 frame can show) at 95 with the colour at
+        # full resolution, which changes no blob state there (benchmarks/bench_jpeg.py).
+        quality = self.profile.camera.jpeg_quality
+        self._jpeg_params = [cv2.IMWRITE_JPEG_QUALITY, quality] if quality else [
+            cv2.IMWRITE_JPEG_QUALITY, 95, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]  # fmt: skip
         self.status_period = wire.STATUS_PERIODS["FAST"]  # the app's default
         # What a test or a dry run reads back.
         self.steps = self.crashes = 0
@@ -306,7 +311,7 @@ class FakeRobobo:
     def _send_frame(self) -> None:
         if not self._video:
             return
-        ok, jpeg = cv2.imencode(".jpg", self.world.camera_frame(0), [cv2.IMWRITE_JPEG_QUALITY, int(self.jpeg_quality)])
+        ok, jpeg = cv2.imencode(".jpg", self.world.camera_frame(0), self._jpeg_params)
         packet = wire.pack_frame(jpeg.tobytes(), int(time.time() * 1000), 0, self.steps)
         for writer in list(self._video):
             writer.write(packet)

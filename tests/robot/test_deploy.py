@@ -20,6 +20,7 @@ from marl_robobo.robot.controller import TableController
 from marl_robobo.robot.deploy import Deployment, Limits, StaleData
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
+from marl_robobo.sim import BlobDetector, World
 from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.tasks.single import OA_STATES
 
@@ -164,6 +165,27 @@ def test_the_adapter_reads_statuses_and_frames_with_their_ages(fake_factory):
         robot.drive(30, -30, 0.4)
         time.sleep(0.2)
         assert fake.commands[-1][1:] == (30, -30, 0.4)
+    finally:
+        robot.close()
+
+
+def test_the_video_stream_delivers_the_blob_the_world_renders(fake_factory, make_scenario):
+    # A profile without JPEG: the stream's own JPEG leaves every blob as the world renders it.
+    sc = make_scenario('[[cylinders]]\nx = 1.5\ny = 1.1\nradius = 0.05\ncolour = "green"',
+                       robots='[[robots]]\nname = "r"\nstart = { x = 1.0, y = 1.0, heading_deg = 0 }')  # fmt: skip
+    rendered = World(sc, seed=0)
+    rendered.reset()
+    detector = BlobDetector(("green",))
+    fake = fake_factory(scenario=sc, profile="nominal", speed=1.0)
+    robot = connect(fake, camera=True)
+    try:
+        deadline = time.monotonic() + 3
+        while robot.read_image_front() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        streamed = robot.read_image_front()
+        assert streamed is not None and not np.array_equal(streamed, rendered.camera_frame(0))  # it went through JPEG
+        blob = detector.detect(rendered.camera_frame(0))["green"]
+        assert blob is not None and detector.detect(streamed)["green"] == blob
     finally:
         robot.close()
 
