@@ -47,6 +47,14 @@ def connect(fake: FakeRobobo, camera: bool = False) -> RealRobobo:
     return RealRobobo("127.0.0.1", fake.robot_id, timeout=10.0, camera=camera).connect()
 
 
+def first_frame(robot: RealRobobo, timeout: float = 3.0):
+    """The first frame the adapter has from the stream, or None after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while robot.read_image_front() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return robot.read_image_front()
+
+
 @pytest.fixture
 def fake_factory():
     started = []
@@ -155,10 +163,7 @@ def test_the_adapter_reads_statuses_and_frames_with_their_ages(fake_factory):
     fake = fake_factory(speed=1.0)
     robot = connect(fake, camera=True)
     try:
-        deadline = time.monotonic() + 3
-        while robot.read_image_front() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        frame = robot.read_image_front()
+        frame = first_frame(robot)
         assert frame is not None and frame.shape == (48, 64, 3) and frame.dtype == np.uint8
         assert robot.frame_age() < 2.0 and robot.link_age() < 2.0 and np.isfinite(robot.ir_age())
         assert len(robot.read_irs()) == 8 and max(robot.read_irs()) > 0
@@ -179,10 +184,7 @@ def test_the_video_stream_delivers_the_blob_the_world_renders(fake_factory, make
     fake = fake_factory(scenario=sc, profile="nominal", speed=1.0)
     robot = connect(fake, camera=True)
     try:
-        deadline = time.monotonic() + 3
-        while robot.read_image_front() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        streamed = robot.read_image_front()
+        streamed = first_frame(robot)
         assert streamed is not None and not np.array_equal(streamed, rendered.camera_frame(0))  # it went through JPEG
         blob = detector.detect(rendered.camera_frame(0))["green"]
         assert blob is not None and detector.detect(streamed)["green"] == blob
