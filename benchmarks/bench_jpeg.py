@@ -55,6 +55,8 @@ def main() -> None:
     parser.add_argument("--scale", type=int, default=10, help="the large frame's size, times the scenario's")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    if args.scale < 2 or args.views < 1:
+        parser.error("--scale must be at least 2 and --views at least 1")
     scenario = load_scenario("foraging")
     world = World(scenario, seed=args.seed)
     world.reset()
