@@ -18,22 +18,17 @@ import argparse
 import dataclasses
 import math
 
-import cv2
 import numpy as np
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.camera import Camera
+from marl_robobo.sim.reality import jpeg_round_trip
 from marl_robobo.sim.scenario import COLOURS
 from marl_robobo.tasks.perception import BlobStates
 
 
 def blob_state(blob, states: BlobStates):
     return None if blob is None else (states.side(blob), states.close(blob))
-
-
-def jpeg(frame: np.ndarray, quality: int) -> np.ndarray:
-    ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
-    return cv2.imdecode(data, cv2.IMREAD_COLOR)
 
 
 def views(world: World, n: int, rng: np.random.Generator):
@@ -76,7 +71,7 @@ def main() -> None:
         for width, frame in frames.items():
             blob = detector.detect(frame)[scenario.food.colour]
             for q in args.qualities:
-                after = detector.detect(jpeg(frame, q))[scenario.food.colour]
+                after = detector.detect(jpeg_round_trip(frame, q))[scenario.food.colour]
                 changed[width, q] += blob_state(after, states) != blob_state(blob, states)
                 if blob is not None and after is not None:
                     moved[width, q].append(abs(after.x - blob.x))

@@ -419,6 +419,11 @@ class RealityEpisode:
             up, down = self._noise_bank[int(self.rng.integers(_NOISE_BANK))]
             frame = cv2.subtract(cv2.add(frame, up), down)
         if cam.jpeg_quality:
-            ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(cam.jpeg_quality)])
-            frame = cv2.imdecode(data, cv2.IMREAD_COLOR)
+            frame = jpeg_round_trip(frame, cam.jpeg_quality)
         return frame
+
+
+def jpeg_round_trip(frame: np.ndarray, quality: int) -> np.ndarray:
+    """A BGR frame encoded as JPEG at ``quality`` (1..100) and decoded again, as OpenCV does both."""
+    ok, data = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
