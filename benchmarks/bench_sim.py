@@ -6,7 +6,10 @@ OpenCV blob detection on that frame. Run: ``python benchmarks/bench_sim.py``.
 
 With ``--profiles nominal robobo_hardware`` it measures the world under each reality profile,
 their repeats interleaved (the machine is shared: a slow spell then hits both alike), and
-prints each profile's rate as a share of the first's.
+prints each profile's rate as a share of the first's. With ``--alone robobo_hardware`` it
+measures nominal, the profile, and each of the profile's perturbations alone (one field set as
+the profile sets it, every other nominal): what each costs, and so how near the nominal rate
+the profile could come were every other perturbation free.
 """
 
 from __future__ import annotations
@@ -18,8 +21,10 @@ import time
 import numpy as np
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.reality import load_reality
+from marl_robobo.sim.reality import NOMINAL, RealityProfile, load_reality, with_values
 from marl_robobo.sim.scenario import RobotSpec
+
+PARTS = ("physics", "ir", "camera", "vision")
 
 
 def scenario_with(n_robots: int):
@@ -53,38 +58,67 @@ def timed_steps(world: World, steps: int, detector: BlobDetector, rng: np.random
     return time.perf_counter() - start
 
 
+def alone(profile: RealityProfile) -> dict[str, RealityProfile]:
+    """Nominal, the profile, and one profile per field the profile sets: that field alone."""
+    nominal = NOMINAL.values()
+    changed = {key: value for key, value in profile.values().items() if value != nominal[key]}
+    return {"nominal": NOMINAL, profile.name: profile, **{key: with_values(NOMINAL, {key: value}) for key, value in changed.items()}}
+
+
+def measure(profiles: dict[str, RealityProfile], n: int, steps: int, repeats: int, detector: BlobDetector) -> dict:
+    """Each profile's rates (robot-steps per second, one per repeat) and time per part (s)."""
+    worlds, parts, rates = {}, {}, {}
+    for label, profile in profiles.items():
+        worlds[label] = World(scenario_with(n), seed=0, reality=profile)
+        worlds[label].reset()
+        parts[label] = dict.fromkeys(PARTS, 0.0)
+        rates[label] = []
+        timed_steps(worlds[label], 50, detector, np.random.default_rng(0), dict(parts[label]))  # compile, warm caches
+    rngs = {label: np.random.default_rng(0) for label in profiles}
+    # The machine is shared: report the best of several repeats, and their median.
+    for _ in range(repeats):
+        for label in profiles:
+            elapsed = timed_steps(worlds[label], steps, detector, rngs[label], parts[label])
+            rates[label].append(steps * n / elapsed)
+    return {label: (rates[label], parts[label]) for label in profiles}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=2000, help="control steps per repeat")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--robots", type=int, nargs="+", default=[1, 2, 4, 8])
     parser.add_argument("--colours", nargs="+", default=["green"], help="blob colours detected in every frame")
-    parser.add_argument("--profiles", nargs="+", default=["nominal"], help="reality profiles to measure, interleaved")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--profiles", nargs="+", default=["nominal"], help="reality profiles to measure, interleaved")
+    group.add_argument("--alone", metavar="PROFILE", help="nominal, this profile, and each of its perturbations alone")
     args = parser.parse_args()
+    if args.steps < 1 or args.repeats < 1 or min(args.robots) < 1:
+        parser.error("--steps, --repeats and --robots must be at least 1")
+    if args.alone:
+        profile = load_reality(args.alone)
+        profiles = alone(profile)
+        if len(profiles) < 3:  # nothing beyond nominal and the profile itself
+            parser.error(f"--alone: {args.alone} perturbs nothing")
+    else:
+        profiles = {name: load_reality(name) for name in args.profiles}
     detector = BlobDetector(tuple(args.colours))
+    width = max(16, *map(len, profiles))
     print(f"foraging arena, blob colours: {', '.join(args.colours)}; {args.repeats} x {args.steps} control steps per row")
-    print(f"{'profile':>16} {'robots':>6} {'best steps/s':>14} {'median':>14} {'us/robot-step':>14} {'of first':>9}"
-          "   where the time goes (share)")  # fmt: skip
+    print(f"{'profile':>{width}} {'robots':>6} {'best steps/s':>14} {'median':>14} {'us/robot-step':>14} {'of first':>9}"
+          f" {'us added':>9}   where the time goes (share)")  # fmt: skip
     for n in args.robots:
-        worlds, parts, rates = {}, {}, {}
-        for name in args.profiles:
-            worlds[name] = World(scenario_with(n), seed=0, reality=load_reality(name))
-            worlds[name].reset()
-            parts[name] = {k: 0.0 for k in ("physics", "ir", "camera", "vision")}
-            rates[name] = []
-            timed_steps(worlds[name], 50, detector, np.random.default_rng(0), dict(parts[name]))  # compile, warm caches
-        rngs = {name: np.random.default_rng(0) for name in args.profiles}
-        # The machine is shared: report the best of several repeats, and their median.
-        for _ in range(args.repeats):
-            for name in args.profiles:
-                elapsed = timed_steps(worlds[name], args.steps, detector, rngs[name], parts[name])
-                rates[name].append(args.steps * n / elapsed)
-        first = float(np.median(rates[args.profiles[0]]))
-        for name in args.profiles:
-            total = sum(parts[name].values())
-            shares = ", ".join(f"{k} {v / total:.0%}" for k, v in parts[name].items())
-            best, median = max(rates[name]), float(np.median(rates[name]))
-            print(f"{name:>16} {n:>6} {best:>14,.0f} {median:>14,.0f} {1e6 / best:>14.1f} {median / first:>9.0%}   {shares}")
+        results = measure(profiles, n, args.steps, args.repeats, detector)
+        first_rates = results[next(iter(profiles))][0]
+        first = float(np.median(first_rates))
+        for label, (rates, parts) in results.items():
+            total = sum(parts.values())
+            shares = ", ".join(f"{k} {v / total:.0%}" for k, v in parts.items())
+            best, median = max(rates), float(np.median(rates))
+            added = 1e6 / median - 1e6 / first  # median time per robot-step beyond the first profile's
+            print(f"{label:>{width}} {n:>6} {best:>14,.0f} {median:>14,.0f} {1e6 / best:>14.1f} {median / first:>9.0%}"
+                  f" {added:>9.1f}   {shares}")  # fmt: skip
+
 
 if __name__ == "__main__":
     main()

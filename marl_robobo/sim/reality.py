@@ -361,11 +361,18 @@ class RealityEpisode:
         self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
         self._delivered: list[np.ndarray | None] = [None] * n_robots
         self._noise_bank: list[tuple[np.ndarray, np.ndarray]] | None = None
+        # Sections that change nothing here pass their data through (the response curve is the
+        # world's; the colours and the tilt are in the world's rendering).
+        self._perturbs_ir = dataclasses.replace(ir, response="scenario") != IRReality()
+        cam = profile.camera
+        self._perturbs_frames = bool(cam.blur or cam.pixel_noise or cam.jpeg_quality or cam.frame_delay or cam.drop_probability)
 
     # ------------------------------------------------------------------ IR
 
     def ir(self, readings: np.ndarray, nearest: np.ndarray, time: float) -> np.ndarray:
         """What the robots report, from the readings the response curve gives at ``time`` (s)."""
+        if not self._perturbs_ir:
+            return readings
         ir = self.profile.ir
         terms = bool(ir.noise_near or ir.noise_far) + bool(ir.noise_abs)
         normals = self.rng.standard_normal((terms, *readings.shape)) if terms else self._no_normals
@@ -394,6 +401,8 @@ class RealityEpisode:
 
     def frames(self, frames: np.ndarray) -> np.ndarray:
         """What the robots' phones deliver, from the rendered frames of this control step."""
+        if not self._perturbs_frames:
+            return frames
         cam, rng = self.profile.camera, self.rng
         out = np.empty_like(frames)
         for i, frame in enumerate(frames):

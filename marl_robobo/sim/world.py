@@ -80,19 +80,22 @@ class World:
         self._check_time_step()
         dt = scenario.physics.dt
         self._latency = round(act.latency / dt)
+        self._early = round(act.blocking_early / dt)  # substeps a blocking move ends early
+        self._jitter = round(act.period_jitter / dt)  # substeps a control step may last longer or shorter
         if self._latency and self._latency >= self._step_substeps(scenario.physics.substeps):
             raise ValueError(
                 f"{reality.source}: actuation.latency: expected a latency shorter than a control step "
                 f"({scenario.physics.control_step} s less actuation.blocking_early), got {act.latency} s"
             )
+        # Gains, dead zone and saturation are in each robot's motion; only these need a step of their own.
+        self._perturbs_steps = bool(self._latency or self._early or act.period_jitter or act.force_std or act.torque_std)
         camera = dataclasses.replace(scenario.camera, tilt_deg=scenario.camera.tilt_deg + reality.camera.tilt_offset_deg)
         if getattr(self, "camera", None) is None or self.camera.spec != camera:
             self.camera = Camera(camera, COLOURS[scenario.arena.floor_colour])
 
     def _step_substeps(self, substeps: int) -> int:
         """Substeps of a control step once a blocking move's early end is taken off."""
-        early = round(self.reality.actuation.blocking_early / self.scenario.physics.dt)
-        return max(1, substeps - early)
+        return max(1, substeps - self._early)
 
     def _check_time_step(self) -> None:
         sc = self.scenario
@@ -263,7 +266,7 @@ class World:
         substeps = self._substeps if duration is None else max(1, round(duration / dt))
         # Released touches are deleted, so what is left is what still touches.
         self.events = StepEvents([set(touching) for touching in self._touching], set(self._touching_pairs))
-        if self._episode is not None:
+        if self._episode is not None and self._perturbs_steps:
             return self._step_perturbed(substeps)
         for robot in self.robots:
             robot.aim()
@@ -273,11 +276,10 @@ class World:
     def _step_perturbed(self, substeps: int) -> StepEvents:
         """A control step under a reality profile: shortened by a blocking move's early end,
         jittered, the new commands late by the latency, the bodies pushed at random."""
-        act, rng = self.reality.actuation, self.rng
+        act = self.reality.actuation
         substeps = self._step_substeps(substeps)
-        if act.period_jitter:
-            jitter = round(act.period_jitter / self._dt)
-            substeps = max(1, substeps + int(rng.integers(-jitter, jitter + 1)))
+        if act.period_jitter:  # a jitter under half a substep draws too (always 0)
+            substeps = max(1, substeps + int(self.rng.integers(-self._jitter, self._jitter + 1)))
         new = [robot.motion for robot in self.robots]
         late = min(self._latency, substeps)
         for phase, length in ((self._held_motions, late), (new, substeps - late)):
