@@ -6,7 +6,8 @@ OpenCV blob detection on that frame. Run: ``python benchmarks/bench_sim.py``.
 
 With ``--profiles nominal robobo_hardware`` it measures the world under each reality profile,
 their repeats interleaved (the machine is shared: a slow spell then hits both alike), and
-prints each profile's rate as a share of the first's. With ``--alone robobo_hardware`` it
+prints each profile's best rate as a share of the first's best (a slow spell of the shared
+machine moves a median more than a best). With ``--alone robobo_hardware`` it
 measures nominal, the profile, and each of the profile's perturbations alone (one field set as
 the profile sets it, every other nominal): what each costs, and so how near the nominal rate
 the profile could come were every other perturbation free.
@@ -109,14 +110,13 @@ def main() -> None:
           f" {'us added':>9}   where the time goes (share)")  # fmt: skip
     for n in args.robots:
         results = measure(profiles, n, args.steps, args.repeats, detector)
-        first_rates = results[next(iter(profiles))][0]
-        first = float(np.median(first_rates))
+        first = max(results[next(iter(profiles))][0])
         for label, (rates, parts) in results.items():
             total = sum(parts.values())
             shares = ", ".join(f"{k} {v / total:.0%}" for k, v in parts.items())
             best, median = max(rates), float(np.median(rates))
-            added = 1e6 / median - 1e6 / first  # median time per robot-step beyond the first profile's
-            print(f"{label:>{width}} {n:>6} {best:>14,.0f} {median:>14,.0f} {1e6 / best:>14.1f} {median / first:>9.0%}"
+            added = 1e6 / best - 1e6 / first  # time per robot-step beyond the first profile's, at their best
+            print(f"{label:>{width}} {n:>6} {best:>14,.0f} {median:>14,.0f} {1e6 / best:>14.1f} {best / first:>9.0%}"
                   f" {added:>9.1f}   {shares}")  # fmt: skip
 
 
