@@ -372,20 +372,24 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     OUT/transfer.csv (run, scenario, profile, measure, nominal, perturbed, each with its 95 %
     bootstrap interval over the episodes, retained share, epsilon),
     OUT/transfer_correlation.csv (Spearman's rank correlation of nominal and perturbed
-    scores across runs) and OUT/transfer.png.
+    scores across runs) and OUT/transfer.png. Each run's rows are kept in OUT/runs/ as soon
+    as it is scored: a rerun with the same settings scores only the runs not kept there.
     """
     from marl_robobo.analysis.plots import save_figure
     from marl_robobo.analysis.transfer import plot_transfer
-    from marl_robobo.experiments.transfer import SAFE_CRASHES, rank_correlations, safe_runs, summary
+    from marl_robobo.experiments.transfer import SAFE_CRASHES, kept_file, rank_correlations, safe_runs, summary
     from marl_robobo.experiments.transfer import transfer as run
 
     profiles = list(profiles) or ["robobo_hardware", "stress"]
     _check_writable(out)
+    keep = out / "runs"
     try:
-        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon)
+        kept = sum(kept_file(r, profiles, episodes, steps, seed, epsilon, keep).is_file() for r in runs)
+        if kept:
+            click.echo(f"{kept} of {len(runs)} runs already scored with these settings (kept in {keep}); scoring the others")
+        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon, keep=keep)
     except (KeyError, FileNotFoundError, ValueError) as err:  # a bad profile names the built-in ones itself
         raise click.UsageError(message_of(err)) from None
-    out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "transfer.csv", index=False)
     correlations = rank_correlations(table)
     correlations.to_csv(out / "transfer_correlation.csv", index=False)

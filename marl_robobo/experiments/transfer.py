@@ -15,11 +15,18 @@ Kadian et al. 2020) says whether the tables that score better in simulation also
 on the "real" side. Each profile's ``position`` says where it lies against the run's training
 randomization: ``centre``, ``inside`` or ``outside`` (see
 :meth:`~marl_robobo.sim.reality.RealityRanges.position`).
+
+Given a folder to keep them in, each run's rows are written there as soon as the run is scored,
+under a name made from the run's tables and every setting of the scoring (the profiles' values
+included): an interrupted transfer loses only the runs being scored, and a rerun with the same
+settings takes the rows kept and scores only the others.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -89,10 +96,38 @@ def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsi
     return task_estimates(info["task"], evaluation, steps)
 
 
+def kept_file(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None, seed: int,
+              epsilon: float | None, keep: str | Path) -> Path:  # fmt: skip
+    """Where :func:`transfer_run` keeps one run's rows in the folder ``keep``: a name from the
+    run's folder, its config and tables' files and the settings it is scored with."""
+    info = run_info(run_dir)
+    run = Path(info["path"]).resolve()
+    digest = hashlib.sha256()
+    for path in [run / "config.json", *sorted(run.glob("q_table*.json"))]:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    settings = {
+        "run": str(run), "episodes": episodes, "steps": steps or info["steps"], "seed": seed,
+        "epsilon": run_epsilon(info, epsilon), "profiles": [[load_reality(p).name, load_reality(p).values()] for p in profiles],
+    }  # fmt: skip
+    digest.update(json.dumps(settings, sort_keys=True, default=list).encode())
+    return Path(keep) / f"{run.name}-{digest.hexdigest()[:16]}.csv"
+
+
 def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None = None, seed: int = 1000,
-                 epsilon: float | None = None) -> pd.DataFrame:  # fmt: skip
+                 epsilon: float | None = None, keep: str | Path | None = None) -> pd.DataFrame:  # fmt: skip
     """The tidy transfer table of one run: one row per scenario, profile and measure, the
-    table run at ``epsilon`` (left out, its protocol's evaluation epsilon: see :func:`run_epsilon`)."""
+    table run at ``epsilon`` (left out, its protocol's evaluation epsilon: see :func:`run_epsilon`).
+    With ``keep``, the rows kept there for the same run and settings, or, when there are none,
+    the rows scored and then kept there (see :func:`kept_file`)."""
+    if keep is not None:
+        path = kept_file(run_dir, profiles, episodes, steps, seed, epsilon, keep)
+        if path.is_file():
+            return pd.read_csv(path)
+        table = transfer_run(run_dir, profiles, episodes, steps, seed, epsilon)
+        partial = path.with_name(f".{path.name}.{os.getpid()}")  # whole or not at all
+        table.to_csv(partial, index=False)
+        os.replace(partial, path)
+        return table
     info = run_info(run_dir)
     steps = steps or info["steps"]
     epsilon = run_epsilon(info, epsilon)
@@ -118,14 +153,17 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
 
 def transfer(
     runs: list[str | Path], profiles: list[str], episodes: int = 20, steps: int | None = None, seed: int = 1000,
-    workers: int | None = None, progress: bool = True, epsilon: float | None = None,
+    workers: int | None = None, progress: bool = True, epsilon: float | None = None, keep: str | Path | None = None,
 ) -> pd.DataFrame:  # fmt: skip
-    """:func:`transfer_run` for every run, in parallel over ``workers`` processes."""
+    """:func:`transfer_run` for every run, in parallel over ``workers`` processes; with
+    ``keep``, each run's rows kept in that folder as it is scored, and taken from it on a rerun."""
     for name in profiles:
         load_reality(name)  # a bad name fails before any work
     for run in runs:
         run_epsilon(run_info(run), epsilon)  # as does a folder that is no run, or a chase given an epsilon
-    jobs = [(run, profiles, episodes, steps, seed, epsilon) for run in runs]
+    if keep is not None:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+    jobs = [(run, profiles, episodes, steps, seed, epsilon, keep) for run in runs]
     return pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"), ignore_index=True)
 
 

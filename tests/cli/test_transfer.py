@@ -103,3 +103,27 @@ def test_transfer_refuses_an_epsilon_for_a_chase(tmp_path):
 )  # fmt: skip
 def test_retained_share(nominal, perturbed, better, expected):
     assert retained(nominal, perturbed, better) == pytest.approx(expected)
+
+
+def test_a_rerun_takes_the_runs_already_scored_and_scores_only_the_others(tiny_runs, tmp_path):
+    runs = sorted(str(p) for p in tiny_runs.iterdir() if p.is_dir())[:2]
+    out = tmp_path / "transfer"
+    args = ["transfer", *runs, "--profile", "robobo_hardware", "--episodes", "2", "--steps", "40", "--workers", "1", "--out", str(out)]
+    first = CliRunner().invoke(main, args)
+    assert first.exit_code == 0, first.output
+    assert "already scored" not in first.output
+    kept = sorted((out / "runs").glob("*.csv"))
+    assert len(kept) == 2
+    table = (out / "transfer.csv").read_bytes()
+    # As after an interruption: one run's rows kept, the other's lost.
+    kept[0].unlink()
+    again = CliRunner().invoke(main, args)
+    assert again.exit_code == 0, again.output
+    assert "1 of 2 runs already scored" in again.output
+    assert (out / "transfer.csv").read_bytes() == table  # the kept rows read back are the rows scored
+    assert sorted((out / "runs").glob("*.csv")) == kept
+    # Other settings are another scoring: nothing is taken.
+    other = CliRunner().invoke(main, [*args[:-2], "--out", str(out), "--seed", "7"])
+    assert other.exit_code == 0 and "already scored" not in other.output
+    assert len(list((out / "runs").glob("*.csv"))) == 4
+    assert (out / "transfer.csv").read_bytes() != table
