@@ -230,7 +230,7 @@ def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path)
     assert run.steps == 300 and run.summary["stopped_by"] == "finished 300 steps"
     # A random walk there crashes about 65 times per 1000 steps (20 in 300); this table 1 in 1000 in the env.
     # On the fake robot's real-time clock the run differs with the machine's load: 0 to 2 crashes
-    # in 30 runs on an idle and a busy machine, once 4 among a whole test suite's processes.
+    # in 26 runs on an idle and a busy machine, once 4 among a whole test suite's processes.
     assert fake.crashes <= 5, fake.crashes
     assert run.summary["actions"]["forwards"] > 100 and len(run.summary["actions"]) >= 2  # it drives and turns
     with open(tmp_path / "deploy.csv") as f:
