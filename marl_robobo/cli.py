@@ -377,17 +377,13 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     """
     from marl_robobo.analysis.plots import save_figure
     from marl_robobo.analysis.transfer import plot_transfer
-    from marl_robobo.experiments.transfer import SAFE_CRASHES, kept_file, rank_correlations, safe_runs, summary
+    from marl_robobo.experiments.transfer import SAFE_CRASHES, rank_correlations, safe_runs, summary
     from marl_robobo.experiments.transfer import transfer as run
 
     profiles = list(profiles) or ["robobo_hardware", "stress"]
     _check_writable(out)
-    keep = out / "runs"
     try:
-        kept = sum(kept_file(r, profiles, episodes, steps, seed, epsilon, keep).is_file() for r in runs)
-        if kept:
-            click.echo(f"{kept} of {len(runs)} runs already scored with these settings (kept in {keep}); scoring the others")
-        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon, keep=keep)
+        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon, keep=out / "runs")
     except (KeyError, FileNotFoundError, ValueError) as err:  # a bad profile names the built-in ones itself
         raise click.UsageError(message_of(err)) from None
     table.to_csv(out / "transfer.csv", index=False)

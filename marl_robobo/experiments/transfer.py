@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -96,18 +97,18 @@ def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsi
     return task_estimates(info["task"], evaluation, steps)
 
 
-def kept_file(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None, seed: int,
-              epsilon: float | None, keep: str | Path) -> Path:  # fmt: skip
-    """Where :func:`transfer_run` keeps one run's rows in the folder ``keep``: a name from the
-    run's folder, its config and tables' files and the settings it is scored with."""
-    info = run_info(run_dir)
+def kept_file(info: dict, profiles: list[str], episodes: int, steps: int | None, seed: int, epsilon: float | None,
+              keep: str | Path) -> Path:  # fmt: skip
+    """Where :func:`transfer_run` keeps the rows of one run (its :func:`run_info`) in the folder
+    ``keep``: a name from the run's folder, its config and tables' files and the settings it is
+    scored with."""
     run = Path(info["path"]).resolve()
     digest = hashlib.sha256()
     for path in [run / "config.json", *sorted(run.glob("q_table*.json"))]:
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     settings = {
         "run": str(run), "episodes": episodes, "steps": steps or info["steps"], "seed": seed,
-        "epsilon": run_epsilon(info, epsilon), "profiles": [[load_reality(p).name, load_reality(p).values()] for p in profiles],
+        "epsilon": run_epsilon(info, epsilon), "profiles": [[p.name, p.values()] for p in map(load_reality, profiles)],
     }  # fmt: skip
     digest.update(json.dumps(settings, sort_keys=True, default=list).encode())
     return Path(keep) / f"{run.name}-{digest.hexdigest()[:16]}.csv"
@@ -119,16 +120,10 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
     table run at ``epsilon`` (left out, its protocol's evaluation epsilon: see :func:`run_epsilon`).
     With ``keep``, the rows kept there for the same run and settings, or, when there are none,
     the rows scored and then kept there (see :func:`kept_file`)."""
-    if keep is not None:
-        path = kept_file(run_dir, profiles, episodes, steps, seed, epsilon, keep)
-        if path.is_file():
-            return pd.read_csv(path)
-        table = transfer_run(run_dir, profiles, episodes, steps, seed, epsilon)
-        partial = path.with_name(f".{path.name}.{os.getpid()}")  # whole or not at all
-        table.to_csv(partial, index=False)
-        os.replace(partial, path)
-        return table
     info = run_info(run_dir)
+    kept = kept_file(info, profiles, episodes, steps, seed, epsilon, keep) if keep is not None else None
+    if kept is not None and kept.is_file():
+        return pd.read_csv(kept)
     steps = steps or info["steps"]
     epsilon = run_epsilon(info, epsilon)
     base = load_reality(info["randomization"]["profile"])
@@ -148,7 +143,12 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
                 "perturbed": after.value, "perturbed_low": after.low, "perturbed_high": after.high,
                 "retained": retained(before.value, after.value, better), "episodes": episodes, "epsilon": epsilon,
             })  # fmt: skip
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    if kept is not None:
+        partial = kept.with_name(f".{kept.name}.{os.getpid()}")  # whole or not at all
+        table.to_csv(partial, index=False)
+        os.replace(partial, kept)
+    return table
 
 
 def transfer(
@@ -156,13 +156,20 @@ def transfer(
     workers: int | None = None, progress: bool = True, epsilon: float | None = None, keep: str | Path | None = None,
 ) -> pd.DataFrame:  # fmt: skip
     """:func:`transfer_run` for every run, in parallel over ``workers`` processes; with
-    ``keep``, each run's rows kept in that folder as it is scored, and taken from it on a rerun."""
+    ``keep``, each run's rows kept in that folder as it is scored, and taken from it on a rerun
+    (with ``progress``, how many are taken is said on stderr)."""
     for name in profiles:
         load_reality(name)  # a bad name fails before any work
+    kept = 0
     for run in runs:
-        run_epsilon(run_info(run), epsilon)  # as does a folder that is no run, or a chase given an epsilon
+        info = run_info(run)
+        run_epsilon(info, epsilon)  # as does a folder that is no run, or a chase given an epsilon
+        if keep is not None:
+            kept += kept_file(info, profiles, episodes, steps, seed, epsilon, keep).is_file()
     if keep is not None:
         Path(keep).mkdir(parents=True, exist_ok=True)
+        if kept and progress:
+            print(f"{kept} of {len(runs)} runs already scored with these settings (kept in {keep}); scoring the others", file=sys.stderr)
     jobs = [(run, profiles, episodes, steps, seed, epsilon, keep) for run in runs]
     return pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"), ignore_index=True)
 
