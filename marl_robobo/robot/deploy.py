@@ -238,11 +238,13 @@ def deploy(
             outcome = "stopped"
         summary = {"outcome": outcome, "epsilon": epsilon, **run.summary}
         if fake is not None:
-            fake.wait_for(lambda: fake.commands and fake.commands[-1][1:3] == (0, 0))  # the stop is on its way
+            # The stop is on its way; after a dropped link none can come, and the last timed move ends.
+            fake.wait_for(lambda: (fake.commands and fake.commands[-1][1:3] == (0, 0)) or (fake.dropped_at is not None and fake.at_rest))
             summary.update(simulated_crashes=fake.crashes, crashes_per_1000_steps=1000.0 * fake.crashes / max(run.steps, 1),
                            last_wheel_command=list(fake.commands[-1][1:3]) if fake.commands else None)  # fmt: skip
-            if fake.dropped_at is not None and fake.stopped_at is not None:
-                summary["link_lost_to_wheels_still_s"] = fake.stopped_at - fake.dropped_at
+            if fake.dropped_at is not None and fake.stopped_at is not None and fake.at_rest:
+                # 0 when a stop (the watchdog's, say) had stilled the wheels before the link went
+                summary["link_lost_to_wheels_still_s"] = max(0.0, fake.stopped_at - fake.dropped_at)
     if log_dir:
         (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary

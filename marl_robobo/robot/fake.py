@@ -219,6 +219,8 @@ class FakeRobobo:
         if name in ("MOVE", "MOVE-BLOCKING"):
             left, right, duration = int(float(params["lspeed"])), int(float(params["rspeed"])), float(params["time"])
             self.commands.append((time.monotonic(), left, right, duration))
+            if not (left or right) and not self.at_rest:  # a stop (a timed move's end is in _step)
+                self.stopped_at = time.monotonic()
             self._command = (left, right, self.world.time + duration)
             self.world.set_wheels(0, left, right)
             if name == "MOVE-BLOCKING":
@@ -247,6 +249,10 @@ class FakeRobobo:
             await connection.send(text)
         except ConnectionClosed:
             pass
+
+    def drop(self) -> None:
+        """Close every link now and stop listening, as the ``drop_after`` fault does."""
+        asyncio.run_coroutine_threadsafe(self._drop(), self._loop).result(5.0)
 
     async def _drop(self) -> None:
         self.dropped_at = time.monotonic()
@@ -324,6 +330,12 @@ class FakeRobobo:
                 return False
             time.sleep(0.01)
         return True
+
+    @property
+    def at_rest(self) -> bool:
+        """Whether the wheels are still: no timed move under way, or a stop came last."""
+        left, right, _ = self._command
+        return not (left or right)
 
     @property
     def pose(self) -> tuple[float, float, float]:

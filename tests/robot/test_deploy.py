@@ -239,21 +239,73 @@ def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path)
 
 
 def test_a_dropped_link_stops_the_wheels_with_a_clear_error_and_keeps_the_log(fake_factory, tmp_path):
-    fake = fake_factory(faults=Faults(drop_after=1.0))
+    fake = fake_factory()
     robot = connect(fake)
     run = Deployment(TableController(turn_away_table(tmp_path)), robot, tmp_path / "deploy.csv",
                      Limits(clock=SPEED, reconnects=1))  # fmt: skip
-    with pytest.raises((RobotLinkError, StaleData)) as err:
-        run.run(10_000)
+    errors = []
+
+    def deploy():
+        try:
+            run.run(10_000)
+        except (RobotLinkError, StaleData) as err:
+            errors.append(err)
+
+    thread = threading.Thread(target=deploy)
+    thread.start()
+    # The link goes once the table drives: on a loaded machine a drop at a fixed time
+    # (Faults.drop_after) can come before the first step.
+    assert fake.wait_for(lambda: len(fake.commands) >= 5, timeout=30.0)
+    fake.drop()
+    thread.join(30.0)
     robot.close()
-    assert "link" in str(err.value) or "any status" in str(err.value)
-    # The robot's last timed move (two control periods) ends by itself on the robot's side.
+    assert not thread.is_alive() and len(errors) == 1, errors
+    assert "link" in str(errors[0]) or "any status" in str(errors[0])
+    # The robot's last timed move (two control periods) ends by itself on the robot's side, after
+    # the drop; unless a stop had stilled the wheels before it: the watchdog's, when a loaded
+    # machine stalls the control loop for two periods just before the link goes.
     time.sleep(2 * 0.2 / SPEED + 0.2)
-    assert fake.world.robots[0].commands == (0, 0) and fake.stopped_at >= fake.dropped_at
+    assert fake.at_rest and fake.world.robots[0].commands == (0, 0) and fake.stopped_at is not None
+    *_, (_, left, right, _) = fake.commands
+    assert fake.stopped_at >= fake.dropped_at or (left, right) == (0, 0), (fake.stopped_at, fake.dropped_at, fake.commands[-3:])
     assert max(duration for *_, duration in fake.commands) <= 2 * 0.2  # no move outlives two control periods
     with open(tmp_path / "deploy.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == run.steps > 0 and rows[-1]["step"] == str(run.steps - 1)
+
+
+def test_the_drop_after_fault_closes_the_link_when_its_time_is_up(fake_factory):
+    fake = fake_factory(faults=Faults(drop_after=0.3))
+    connecting = time.monotonic()
+    robot = connect(fake)
+    try:
+        assert fake.wait_for(lambda: fake.dropped_at is not None, timeout=10.0)
+        assert fake.dropped_at >= connecting + 0.3
+        with pytest.raises(RobotLinkError):
+            for _ in range(100):  # until the client sees the link gone
+                robot.drive(10, 10, 0.2)
+                time.sleep(0.02)
+    finally:
+        robot.close()
+
+
+def test_the_fake_robot_knows_when_its_wheels_came_to_rest_by_a_stop_or_by_a_moves_end(fake_factory):
+    fake = fake_factory(speed=1.0)
+    robot = connect(fake)
+    try:
+        assert fake.at_rest and fake.stopped_at is None
+        robot.drive(40, 40, 10.0)
+        assert fake.wait_for(lambda: not fake.at_rest)
+        sent = time.monotonic()
+        robot.stop()  # a stop while the wheels turn
+        assert fake.wait_for(lambda: fake.at_rest) and fake.stopped_at >= sent
+        robot.drive(40, -40, 0.2)
+        assert fake.wait_for(lambda: not fake.at_rest)
+        sent = time.monotonic()
+        assert fake.wait_for(lambda: fake.at_rest)  # the timed move ends by itself
+        assert fake.stopped_at >= sent and fake.world.robots[0].commands == (0, 0)
+    finally:
+        robot.close()
 
 
 def test_a_step_on_stale_ir_is_refused(fake_factory, tmp_path):
