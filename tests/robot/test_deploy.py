@@ -251,7 +251,7 @@ def test_a_dropped_link_stops_the_wheels_with_a_clear_error_and_keeps_the_log(fa
         except (RobotLinkError, StaleData) as err:
             errors.append(err)
 
-    thread = threading.Thread(target=deploy)
+    thread = threading.Thread(target=deploy, daemon=True)  # a run that hangs must not hold the suite
     thread.start()
     # The link goes once the table drives: on a loaded machine a drop at a fixed time
     # (Faults.drop_after) can come before the first step.
