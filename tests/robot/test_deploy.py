@@ -168,8 +168,7 @@ def test_the_adapter_reads_statuses_and_frames_with_their_ages(fake_factory):
         assert robot.frame_age() < 2.0 and robot.link_age() < 2.0 and np.isfinite(robot.ir_age())
         assert len(robot.read_irs()) == 8 and max(robot.read_irs()) > 0
         robot.drive(30, -30, 0.4)
-        time.sleep(0.2)
-        assert fake.commands[-1][1:] == (30, -30, 0.4)
+        assert fake.wait_for(lambda: fake.commands and fake.commands[-1][1:] == (30, -30, 0.4)), fake.commands[-1:]
     finally:
         robot.close()
 
