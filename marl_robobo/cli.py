@@ -397,6 +397,19 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
 
 
+_FOV = click.FloatRange(0, 180, min_open=True, max_open=True)
+
+
+def _frame_size(ctx, param, value: str | None) -> tuple[int, int] | None:
+    """``WxH`` (pixels) as (width, height)."""
+    if value is None:
+        return None
+    width, _, height = value.lower().partition("x")
+    if not (width.isdigit() and height.isdigit() and int(width) > 0 and int(height) > 0):
+        raise click.BadParameter(f"expected WIDTHxHEIGHT in pixels, such as 480x640, got {value!r}")
+    return int(width), int(height)
+
+
 @main.command("fake-robobo")
 @click.option("--scenario", default="oa_obstacles", show_default=True, help="Scenario name or .toml file the robot lives in.")
 @click.option("--profile", default="robobo_hardware", show_default=True, help="Reality profile of the simulated robot.")
@@ -410,7 +423,11 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
 @click.option("--stop-irs-after", type=click.FloatRange(0), help="Fault: stop IR statuses after this many seconds.")
 @click.option("--stop-frames-after", type=click.FloatRange(0), help="Fault: stop video frames after this many seconds.")
 @click.option("--reply-delay", type=click.FloatRange(0), default=0.0, help="Fault: delay every command by this many seconds.")
-def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after, stop_irs_after, stop_frames_after, reply_delay):
+@click.option("--frame-size", callback=_frame_size, metavar="WxH",
+              help="Send frames of this size, as a phone does (a Robobo: 480x640). Default: the scenario camera's.")  # fmt: skip
+@click.option("--fov", type=_FOV, help="The frames' horizontal field of view, degrees. Default: the scenario camera's.")
+def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after, stop_irs_after, stop_frames_after, reply_delay,
+                frame_size, fov):  # fmt: skip
     """Serve the Robobo remote protocol from a simulated robot, until Ctrl-C.
 
     robobopy, RoboboSim clients and `marl-robobo deploy` talk to it as to a real Robobo:
@@ -420,7 +437,8 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 
     faults = Faults(drop_after, stop_irs_after, stop_frames_after, reply_delay)
     try:
-        fake = FakeRobobo(_load(scenario), profile, host, port, None if port else robot_id, speed, seed, faults)
+        fake = FakeRobobo(_load(scenario), profile, host, port, None if port else robot_id, speed, seed, faults,
+                          frame_size=frame_size, fov_deg=fov)  # fmt: skip
     except (KeyError, FileNotFoundError, ValueError) as err:
         raise click.BadParameter(message_of(err), param_hint="--profile") from None
     click.echo(f"fake Robobo ({fake.profile.name}) in {fake.world.scenario.name}: ws://{host}:{fake.port}, video on "
@@ -445,7 +463,11 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--epsilon", type=click.FloatRange(0, 1),
               help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one. "
               "Default: a run folder's protocol's evaluation epsilon, as transfer scores it (0, greedy, for a table file).")  # fmt: skip
-def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
+@click.option("--camera-fov", type=_FOV, help="The phone's horizontal field of view, degrees: its frames are cut and scaled "
+              "to the simulated camera's view. Default: the simulated camera's.")  # fmt: skip
+@click.option("--frame-size", callback=_frame_size, metavar="WxH",
+              help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
+def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, frame_size):
     """Run a saved table's policy on a Robobo, with a live display and a log.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train` (obstacle avoidance
@@ -457,6 +479,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
     from marl_robobo.robot.deploy import deploy as run
     from marl_robobo.robot.deploy import parse_robot
     from marl_robobo.robot.real import RobotLinkError
+    from marl_robobo.sim.camera import CameraMismatch
 
     try:
         _, _, scenario = parse_robot(robot)
@@ -464,6 +487,8 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
             load_scenario(scenario)  # a bad scenario is named before anything starts
     except (KeyError, FileNotFoundError, ValueError) as err:
         raise click.BadParameter(message_of(err), param_hint="--robot") from None
+    if frame_size and not scenario:
+        raise click.BadParameter("a real robot sends its own frames: --frame-size is for --robot sim:SCENARIO", param_hint="--frame-size")
     path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
     try:
         table = QTable.load(path)
@@ -481,7 +506,10 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon):
             bar.update()
 
         try:
-            summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon)
+            summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon, camera_fov=camera_fov,
+                          frame_size=frame_size)  # fmt: skip
+        except CameraMismatch as err:
+            raise click.BadParameter(str(err), param_hint="--camera-fov") from None
         except (QTableMismatch, ValueError) as err:
             raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
         except (KeyError, FileNotFoundError) as err:

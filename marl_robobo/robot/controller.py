@@ -2,9 +2,10 @@
 
 Readings and frame become a state through the environment's own perception code (the task's
 ``state``: IR groups, thresholds and priority, blob detection and its settings) with the
-options the table was trained with; the state's greedy action becomes wheel commands through
-the same :func:`~marl_robobo.tasks.actions.wheel_commands` the environment steps with. The
-simulator, the fake robot and a real Robobo all run this code.
+options the table was trained with, the frame first brought to the simulated camera's size
+and field of view (:func:`~marl_robobo.sim.camera.match_camera`); the state's greedy action
+becomes wheel commands through the same :func:`~marl_robobo.tasks.actions.wheel_commands` the
+environment steps with. The simulator, the fake robot and a real Robobo all run this code.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
+from marl_robobo.sim.camera import match_camera
 from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 from marl_robobo.tasks.single import remember_action
@@ -37,16 +39,22 @@ class TableController:
     ``response`` is the IR curve the readings come from (``"hardware"`` for a real Robobo, or
     a profile's): thresholds keep their trained distances on it. With ``epsilon``, a uniformly
     random action instead at that share of the steps (drawn from ``seed``'s generator; one the
-    task's action mask allows, where the table was trained with one).
+    task's action mask allows, where the table was trained with one). ``camera_fov`` is the
+    phone's horizontal field of view in degrees (None: the simulated camera's): a frame of
+    another size or field of view is cut and scaled to what the simulated camera saw.
     """
 
-    def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0):
+    def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0,
+                 camera_fov: float | None = None):  # fmt: skip
         if table.task not in _ENVS:
             raise ValueError(f"deploy runs the single-robot tasks {sorted(_ENVS)}; this table is for {table.task!r}")
         reality = dataclasses.replace(load_reality("nominal"), ir=dataclasses.replace(RealityProfile().ir, response=response))
         env = _ENVS[table.task](reality=reality, **table.metadata.get("env", {}))
         table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
         self.table, self.task, self.detector = table, env.task, env.detector
+        self.camera, self.camera_fov = env.world.camera.spec, camera_fov
+        if camera_fov is not None:  # a bad field of view is an error before the robot moves
+            match_camera(np.zeros((self.camera.height, self.camera.width, 3), np.uint8), self.camera, camera_fov)
         self.rng, self.epsilon = np.random.default_rng(seed), check_epsilon(epsilon)
         self.allowed = allowed_actions(env.task.action_mask)
         self.memory: dict = {}
@@ -59,7 +67,7 @@ class TableController:
         """The state, action and wheel commands for eight readings (IR_NAMES order) and a frame."""
         blob = None
         if self.detector is not None and frame is not None:
-            blob = self.detector.detect(frame)[self.task.colour]
+            blob = self.detector.detect(match_camera(frame, self.camera, self.camera_fov))[self.task.colour]
         state = self.task.state(np.asarray(readings, dtype=float), blob, self.memory)
         allowed = self.allowed[state] if self.allowed is not None else None
         action = self.task.actions[epsilon_greedy_action(self.table.values[state], self.epsilon, self.rng, allowed)]

@@ -203,6 +203,7 @@ def parse_robot(robot: str) -> tuple[str, int | None, str | None]:
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
+    camera_fov: float | None = None, frame_size: tuple[int, int] | None = None,
 ) -> dict:  # fmt: skip
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
@@ -210,8 +211,14 @@ def deploy(
     (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv`` and
     ``summary.json`` into ``log_dir``. The readings are taken to follow the hardware IR curve,
     or the fake robot's. With ``epsilon``, a uniformly random action instead of the greedy one
-    at that share of the steps. A robot that cannot be reached raises :class:`RobotLinkError`."""
+    at that share of the steps. ``camera_fov`` is the phone's horizontal field of view in
+    degrees (None: the simulated camera's); its frames are brought to the simulated camera's
+    size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
+    simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
+    A robot that cannot be reached raises :class:`RobotLinkError`."""
     host, robot_id, scenario = parse_robot(robot)
+    if frame_size is not None and host != "sim":
+        raise ValueError("frame_size is the size of a fake robot's frames (sim:SCENARIO); a real robot sends its own")
     with contextlib.ExitStack() as stack:
         fake = None
         if host == "sim":
@@ -219,10 +226,11 @@ def deploy(
 
             robot_id = free_robot_id()
             fake = stack.enter_context(FakeRobobo(scenario, profile, robot_id=robot_id, speed=speed, seed=seed,
-                                                  faults=faults or Faults()))  # fmt: skip
+                                                  faults=faults or Faults(), frame_size=frame_size,
+                                                  fov_deg=camera_fov))  # fmt: skip
             host = "127.0.0.1"
         response = fake.world.scenario.ir.response if fake else "hardware"
-        controller = TableController(table, response=response, seed=seed, epsilon=epsilon)
+        controller = TableController(table, response=response, seed=seed, epsilon=epsilon, camera_fov=camera_fov)
         limits = limits or Limits(clock=speed if fake else 1.0)
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
@@ -236,7 +244,7 @@ def deploy(
             outcome = "interrupted"
         except (StaleData, RobotLinkError):
             outcome = "stopped"
-        summary = {"outcome": outcome, "epsilon": epsilon, **run.summary}
+        summary = {"outcome": outcome, "epsilon": epsilon, "camera_fov_deg": camera_fov or controller.camera.fov_deg, **run.summary}
         if fake is not None:
             # The stop is on its way; after a dropped link none can come, and the last timed move ends.
             fake.wait_for(lambda: (fake.commands and fake.commands[-1][1:3] == (0, 0)) or (fake.dropped_at is not None and fake.at_rest))

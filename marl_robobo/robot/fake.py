@@ -8,7 +8,10 @@ eight), WHEELS statuses, and the JPEG video stream after START-STREAM. A world u
 profile (``robobo_hardware`` by default) drives it, on a real-time clock or ``speed`` times
 faster. The profile's timing and reporting fields (latency, jitter, blocking moves, IR band and
 status period, frame delay, JPEG) are left out there: the server's own clock, the link and the
-protocol provide them.
+protocol provide them. With ``frame_size`` or ``fov_deg`` the frames are the phone's own shape
+(a Robobo's are 480 x 640 portrait) and field of view, rendered by the same camera model with
+the profile's colours, tilt and blur (scaled to the frame); the profile's pixel noise, given
+per simulated pixel, is left out there.
 
 Faults can be injected: the link dropped after some seconds (the server then stops listening,
 as a robot gone from the network), IR statuses or frames stopped, every reply delayed.
@@ -33,6 +36,7 @@ import numpy as np
 
 from marl_robobo.robot import wire
 from marl_robobo.sim import World, load_scenario
+from marl_robobo.sim.camera import Camera
 from marl_robobo.sim.reality import load_reality
 from marl_robobo.sim.scenario import Scenario
 
@@ -92,7 +96,7 @@ class FakeRobobo:
     def __init__(
         self, scenario: str | Scenario = "oa_obstacles", profile: str = "robobo_hardware", host: str = "127.0.0.1",
         port: int | None = 0, robot_id: int | None = None, speed: float = 1.0, seed: int = 0, faults: Faults = Faults(),
-        password: str = "", fps: float = 10.0,
+        password: str = "", fps: float = 10.0, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None,
     ):  # fmt: skip
         if speed <= 0 or not math.isfinite(speed):
             raise ValueError(f"speed must be a positive number, got {speed!r}")
@@ -100,6 +104,7 @@ class FakeRobobo:
         scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.world = World(scenario, seed=seed, reality=_hardware_only(self.profile))
         self.world.reset()
+        self._phone = self._phone_camera(frame_size, fov_deg)
         self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps
         self.robot_id = robot_id  # None when the ports are given instead
         self.port = wire.control_port(robot_id) if robot_id is not None else (port or free_port_pair(host))
@@ -262,6 +267,33 @@ class FakeRobobo:
         for writer in list(self._video):
             writer.transport.abort()
 
+    def _phone_camera(self, frame_size: tuple[int, int] | None, fov_deg: float | None):
+        """A camera of the phone's frame size (width, height; None: the world's) and field of
+        view (None: the world's), with the blur the profile gives at the world's frame size
+        scaled to it; None where both are the world's."""
+        spec = self.world.camera.spec
+        if frame_size is None and fov_deg is None:
+            return None
+        width, height = frame_size or (spec.width, spec.height)
+        if width < 1 or height < 1:
+            raise ValueError(f"a frame size is two positive numbers of pixels (width, height), got {frame_size!r}")
+        if fov_deg is not None and not 0 < fov_deg < 180:
+            raise ValueError(f"a camera's horizontal field of view is between 0 and 180 degrees, got {fov_deg!r}")
+        phone = Camera(dataclasses.replace(spec, width=int(width), height=int(height), fov_deg=fov_deg or spec.fov_deg),
+                       self.world.camera.floor_colour)  # fmt: skip
+        camera = self.world.reality.camera
+        phone.recolour(camera.adjust_colours if camera.changes_colours else None)
+        blur = camera.blur * phone.focal / self.world.camera.focal  # sigma in the phone's pixels
+        return phone, blur
+
+    def _frame(self) -> np.ndarray:
+        """The frame the phone sends now."""
+        if self._phone is None:
+            return self.world.camera_frame(0)
+        phone, blur = self._phone
+        frame = phone.render(self.world.poses, self.world.scene)[0]
+        return cv2.GaussianBlur(frame, (0, 0), blur) if blur else frame
+
     # ------------------------------------------------------------------ the robot
 
     async def _simulate(self) -> None:
@@ -317,7 +349,7 @@ class FakeRobobo:
     def _send_frame(self) -> None:
         if not self._video:
             return
-        ok, jpeg = cv2.imencode(".jpg", self.world.camera_frame(0), self._jpeg_params)
+        ok, jpeg = cv2.imencode(".jpg", self._frame(), self._jpeg_params)
         packet = wire.pack_frame(jpeg.tobytes(), int(time.time() * 1000), 0, self.steps)
         for writer in list(self._video):
             writer.write(packet)

@@ -1,9 +1,15 @@
-"""The phone's forward pinhole camera: real first-person BGR frames of the world."""
+"""The phone's forward pinhole camera: real first-person BGR frames of the world.
+
+:func:`match_camera` brings a phone's own frame (on a Robobo 480 x 640 portrait, its field of
+view another than the simulated one's) to the simulated camera's size and field of view, so
+that blob positions and sizes keep the meaning a table learned them with.
+"""
 
 from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from marl_robobo.sim.raycast import Scene, background_image, render_cameras
@@ -42,3 +48,53 @@ class Camera:
             scene.obj_colour, scene.obj_height, scene.obj_active, frames,
         )  # fmt: skip
         return frames
+
+
+class CameraMismatch(ValueError):
+    """A phone's frames cannot show what the simulated camera showed."""
+
+
+def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = None) -> np.ndarray:
+    """A phone's BGR frame, of any size and orientation with horizontal field of view
+    ``fov_deg`` (None: the spec's), as the camera ``spec`` would have seen it.
+
+    Both are pinhole cameras on the same axis, so the spec's view is the frame's centre: the
+    part that spans the spec's horizontal field of view, as high as the spec's aspect makes
+    it, averaged down to the spec's size (``INTER_AREA``, as a sensor's pixels gather light: a
+    real frame's texture and noise then average out rather than alias, where sampling the
+    centre of each pixel, as the renderer does, would match flat renders a little closer;
+    ``benchmarks/bench_phone_frames.py``).
+    Without this, a 480 x 640 portrait frame of a 60 degree camera would show a blob at 0.56
+    times the share of the frame it fills in the simulated 64 x 48 one, and more of the floor.
+    A frame that already has the spec's size and field of view is returned as it is. A phone
+    that sees less than the spec, in width or height, is an error: the table was trained on
+    more than the robot can see (train with a camera no wider than the phone's):
+    :class:`CameraMismatch`."""
+    frame = np.asarray(frame)
+    if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or 0 in frame.shape:
+        raise ValueError(f"expected a BGR uint8 frame of shape (height, width, 3), got {frame.dtype} {frame.shape}")
+    fov = spec.fov_deg if fov_deg is None else float(fov_deg)
+    if not 0 < fov < 180:
+        raise CameraMismatch(f"a camera's horizontal field of view is between 0 and 180 degrees, got {fov_deg!r}")
+    height, width = frame.shape[:2]
+    if (width, height) == (spec.width, spec.height) and fov == spec.fov_deg:
+        return frame
+    crop_w = width * math.tan(spec.fov / 2) / math.tan(math.radians(fov) / 2)  # px of the frame the spec's view spans
+    crop_h = crop_w * spec.height / spec.width
+    if crop_w > width + 0.5:
+        raise CameraMismatch(
+            f"a phone camera with a {fov:g} degree horizontal field of view sees less than the simulated camera "
+            f"at {spec.fov_deg:g} degrees: give the phone's field of view, or train with a narrower simulated camera"
+        )
+    if crop_h > height + 0.5:
+        def vertical(w, h, fov_rad):
+            return math.degrees(2 * math.atan(h / w * math.tan(fov_rad / 2)))
+
+        raise CameraMismatch(
+            f"a {width} x {height} frame with a {fov:g} degree horizontal field of view sees "
+            f"{vertical(width, height, math.radians(fov)):.1f} degrees vertically, less than the simulated "
+            f"{spec.width} x {spec.height} camera's {vertical(spec.width, spec.height, spec.fov):.1f}"
+        )
+    x0, y0 = max(0, round((width - crop_w) / 2)), max(0, round((height - crop_h) / 2))
+    centre = frame[y0 : height - y0, x0 : width - x0]
+    return cv2.resize(centre, (spec.width, spec.height), interpolation=cv2.INTER_AREA)

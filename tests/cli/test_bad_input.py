@@ -8,9 +8,11 @@ import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
+from marl_robobo.envs import ForagingEnv
 from marl_robobo.sim.scenario import builtin_dir
 
 TABLE = {"format": "marl_robobo.qtable/1", "task": "obstacle_avoidance", "states": ["a", "b"], "actions": ["x", "y"]}
+FORAGING = ForagingEnv().task
 PROTOCOL = (builtin_dir() / "protocols" / "obstacle_avoidance.toml").read_text()
 
 
@@ -31,6 +33,8 @@ FILES = {
     "notjson.json": "values: [1, 2]",
     "other.json": json.dumps({"hello": "world"}),
     "foraging.json": json.dumps({**TABLE, "task": "foraging", "values": [[0, 0], [0, 0]]}),
+    "forager.json": json.dumps({**TABLE, "task": "foraging", "states": list(FORAGING.states),
+                                "actions": [a.name for a in FORAGING.actions], "values": [[0] * len(FORAGING.actions)] * len(FORAGING.states)}),
     "afile": "not a folder",
     "latin1.toml": b'name = "caf\xe9"\n',
     "dir_protocol/": None,
@@ -115,6 +119,11 @@ CASES = [
     ("a sweep evaluation map typo", ["sweep", "foraging", "--set", "alpha=0.1", "--seeds", "0", "--evaluate", "forage", "--out", "sw"], "no built-in scenario named 'forage'"),
     ("a transfer of no run", ["transfer", "dir_protocol", "--episodes", "1"], "dir_protocol"),
     ("an unknown reality profile", ["fake-robobo", "--profile", "mars"], "mars"),
+    ("a frame size without a height", ["fake-robobo", "--frame-size", "480"], "expected WIDTHxHEIGHT in pixels, such as 480x640, got '480'"),
+    ("a field of view of 180 degrees", ["fake-robobo", "--fov", "180"], "'--fov': 180.0 is not in the range 0<x<180"),
+    ("a frame size for a real robot", ["deploy", "forager.json", "--robot", "192.0.2.1", "--frame-size", "480x640"], "--frame-size is for --robot sim:SCENARIO"),
+    ("a phone narrower than the simulated camera", ["deploy", "forager.json", "--robot", "sim:foraging", "--camera-fov", "50", "--steps", "1"],
+     "Invalid value for --camera-fov: a phone camera with a 50 degree horizontal field of view sees less"),
 ]
 
 
@@ -147,7 +156,7 @@ def test_a_bad_input_is_one_clear_line(folder, case, args, expected):
 
 def test_cases_cover_the_commands():
     commands = {args[0] for _, args, _ in CASES}
-    assert {"evaluate", "train", "render", "rollout", "transfer", "fake-robobo"} <= commands
+    assert {"evaluate", "train", "render", "rollout", "transfer", "fake-robobo", "deploy"} <= commands
     assert len(CASES) >= 50
 
 

@@ -21,6 +21,7 @@ from marl_robobo.robot.deploy import Deployment, Limits, StaleData
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
 from marl_robobo.sim import BlobDetector, World
+from marl_robobo.sim.camera import CameraMismatch
 from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.tasks.single import OA_STATES
 
@@ -216,6 +217,51 @@ def test_connecting_to_nothing_is_a_clear_error():
     robot = RealRobobo("127.0.0.1", free_robot_id(), timeout=1.0, camera=False)
     with pytest.raises(RobotLinkError, match="no Robobo answered"):
         robot.connect()
+
+
+def test_phone_sized_frames_reach_the_table_as_the_simulated_camera_saw_them(fake_factory, make_scenario, tmp_path):
+    """The fake robot streams 480 x 640 portrait frames of an 80 degree camera, as a phone
+    does. Told the phone's field of view, the controller finds the state the simulated frame
+    gives (food close on the left); taking the phone for the simulated 60 degrees, it would see
+    the food smaller, and far."""
+    sc = make_scenario('[[cylinders]]\nx = 1.8\ny = 1.28\nradius = 0.05\ncolour = "green"', arena="width = 3.0\nlength = 2.0",
+                       robots='[[robots]]\nname = "r"\nstart = { x = 1.0, y = 1.0, heading_deg = 0 }')  # fmt: skip
+    fake = fake_factory(scenario=sc, profile="nominal", speed=1.0, frame_size=(480, 640), fov_deg=80.0)
+    robot = connect(fake, camera=True)
+    try:
+        streamed = first_frame(robot)
+    finally:
+        robot.close()
+    assert streamed is not None and streamed.shape == (640, 480, 3)
+    env = ForagingEnv()
+    table = QTable("foraging", env.task.states, [a.name for a in env.task.actions], np.zeros((len(env.task.states), len(env.task.actions))))
+    simulated = TableController(table).decide(np.zeros(8), fake.world.camera_frame(0)).state_name
+    assert simulated == "target_close_left", simulated
+    assert TableController(table, camera_fov=80.0).decide(np.zeros(8), streamed).state_name == simulated
+    assert TableController(table).decide(np.zeros(8), streamed).state_name == "target_far_left"
+    with pytest.raises(CameraMismatch, match="sees less"):  # a phone narrower than the camera the table saw through
+        TableController(table, camera_fov=50.0)
+
+
+def test_deploy_on_a_fake_phones_frames_runs_from_the_command_line(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    env = ForagingEnv()
+    values = np.zeros((len(env.task.states), len(env.task.actions)))
+    values[:, [a.name for a in env.task.actions].index("up_left")] = 1.0  # circles: food comes into view
+    QTable("foraging", env.task.states, [a.name for a in env.task.actions], values).save(tmp_path / "q_table.json")
+    command = ["deploy", str(tmp_path / "q_table.json"), "--robot", "sim:foraging", "--frame-size", "480x640", "--camera-fov", "80",
+               "--steps", "40", "--speed", "10", "--log", str(tmp_path / "log")]  # fmt: skip
+    result = CliRunner().invoke(main, command)
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "log" / "summary.json").read_text())
+    assert summary["outcome"] == "finished" and summary["steps"] == 40 and summary["camera_fov_deg"] == 80.0
+    with open(tmp_path / "log" / "deploy.csv") as f:
+        assert any(row["state"].startswith("target_") for row in csv.DictReader(f))  # the food was seen
 
 
 def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path):

@@ -1,9 +1,13 @@
 """The phone camera: real rendered frames, read by the OpenCV blob detector."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from marl_robobo.sim import BlobDetector, World
+from marl_robobo.sim import BlobDetector, World, load_scenario
+from marl_robobo.sim.camera import Camera, CameraMismatch, match_camera
+from marl_robobo.tasks.perception import BlobStates
 
 GREEN = BlobDetector(("green",))
 
@@ -86,3 +90,70 @@ def test_frames_are_rendered_again_after_a_step(make_scenario):
     world.set_wheels(0, -40, 40)
     world.step()
     assert not np.array_equal(before, world.camera_frame(0))
+
+
+PHONE = (480, 640)  # a Robobo's frames: portrait
+
+
+def phone_camera(world: World, fov_deg: float, size=PHONE) -> Camera:
+    spec = dataclasses.replace(world.camera.spec, width=size[0], height=size[1], fov_deg=fov_deg)
+    return Camera(spec, world.camera.floor_colour)
+
+
+def test_a_phone_frame_matched_to_the_camera_shows_the_blob_where_and_as_large_as_the_simulated_one(make_scenario):
+    world = view(make_scenario, green_cylinder(1.2, 1.15))
+    seen = GREEN.detect(world.camera_frame(0))["green"]
+    assert seen is not None and 0.05 < seen.x < 0.4  # ahead, to the left
+    for fov in (60.0, 80.0):
+        phone = phone_camera(world, fov).render(world.poses, world.scene)[0]
+        matched = match_camera(phone, world.camera.spec, fov)
+        assert matched.shape == world.camera_frame(0).shape
+        blob = GREEN.detect(matched)["green"]
+        assert abs(blob.x - seen.x) < 1 / 64 and abs(blob.cy - seen.cy) < 1.0
+        assert abs(blob.area_fraction / seen.area_fraction - 1) < 0.15
+        raw = GREEN.detect(phone)["green"]  # the portrait frame as it comes: the blob fills another share
+        assert raw.area_fraction < 0.75 * seen.area_fraction
+
+
+def test_matched_phone_frames_give_the_simulated_blob_states_and_raw_ones_do_not():
+    """Random drives through the foraging arena: the blob state the tables learn on (none, or
+    far or close and left, centre or right) from the simulated frame, from a 480 x 640 portrait
+    phone frame matched to it, and from that frame as it comes."""
+    world = World(load_scenario("foraging"), seed=1)
+    states, rng = BlobStates(), np.random.default_rng(0)
+
+    def state(frame):
+        blob = GREEN.detect(frame)["green"]
+        return None if blob is None else (states.close(blob), states.side(blob))
+
+    phones = {fov: phone_camera(world, fov) for fov in (60.0, 80.0)}
+    agree = {(fov, how): 0 for fov in phones for how in ("matched", "raw")}
+    views = 0
+    for episode in range(3):
+        world.reset(seed=episode)
+        for _ in range(120):
+            world.set_wheels(0, *rng.integers(-100, 101, 2))
+            world.step()
+            simulated = state(world.camera_frame(0))
+            views += 1
+            for fov, camera in phones.items():
+                phone = camera.render(world.poses, world.scene)[0]
+                agree[fov, "matched"] += state(match_camera(phone, world.camera.spec, fov)) == simulated
+                agree[fov, "raw"] += state(phone) == simulated
+    share = {key: n / views for key, n in agree.items()}
+    assert min(share[fov, "matched"] for fov in phones) >= 0.95, share
+    assert share[80.0, "raw"] < share[80.0, "matched"] - 0.1, share
+
+
+def test_match_camera_keeps_a_matching_frame_and_refuses_a_phone_that_sees_less(make_scenario):
+    world = view(make_scenario, green_cylinder(1.2, 1.0))
+    frame, spec = world.camera_frame(0), world.camera.spec
+    assert match_camera(frame, spec) is frame
+    with pytest.raises(CameraMismatch, match="a 50 degree horizontal field of view sees less than the simulated camera at 60 degrees"):
+        match_camera(np.zeros((640, 480, 3), np.uint8), spec, 50.0)
+    with pytest.raises(CameraMismatch, match="sees 36.0 degrees vertically, less than the simulated 64 x 48 camera.s 46.8"):  # wide enough, a 16:9 landscape too low
+        match_camera(np.zeros((360, 640, 3), np.uint8), spec, 60.0)
+    with pytest.raises(CameraMismatch, match="between 0 and 180"):
+        match_camera(frame, spec, 180.0)
+    with pytest.raises(ValueError, match="BGR uint8 frame"):
+        match_camera(frame[..., 0], spec)

@@ -1,0 +1,74 @@
+"""What a phone's own frames do to the blob states, as they come and matched to the camera.
+
+A table learns its blob states (seen or not, left, centre or right, near or far) on the
+simulated camera's frames: 64 x 48 at a 60 degree horizontal field of view by default. A
+Robobo's phone sends 480 x 640 portrait frames, at a field of view nobody documents (60 or 80
+degrees in public models). This script renders views of the foraging arena with food in the
+simulated frame, and the same views through a portrait phone camera at each ``--fovs`` value,
+and prints how often the blob state differs from the simulated frame's: for the phone frame as
+it comes, matched to the camera (:func:`~marl_robobo.sim.camera.match_camera`) as though the
+phone saw 60 degrees, and matched with its true field of view; then what matching costs.
+The renderings are flat-shaded.
+Run: ``python benchmarks/bench_phone_frames.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+from bench_jpeg import blob_state, views
+
+from marl_robobo.sim import BlobDetector, World, load_scenario
+from marl_robobo.sim.camera import Camera, match_camera
+from marl_robobo.tasks.perception import BlobStates
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--views", type=int, default=400, help="views with the food in the simulated frame")
+    parser.add_argument("--fovs", type=float, nargs="+", default=[60.0, 70.0, 80.0], help="the phone's horizontal field of view, degrees")
+    parser.add_argument("--size", type=int, nargs=2, default=[480, 640], metavar=("WIDTH", "HEIGHT"), help="the phone's frames")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if args.views < 1 or min(args.size) < 1:
+        parser.error("--views and --size must be at least 1")
+    scenario = load_scenario("foraging")
+    world = World(scenario, seed=args.seed)
+    world.reset()
+    spec, colour = world.camera.spec, scenario.food.colour
+    if min(args.fovs) < spec.fov_deg:
+        parser.error(f"--fovs: a phone narrower than the simulated camera's {spec.fov_deg:g} degrees cannot show its view")
+    width, height = args.size
+    phones = {fov: Camera(dataclasses.replace(spec, width=width, height=height, fov_deg=fov), world.camera.floor_colour) for fov in args.fovs}
+    detector, states = BlobDetector((colour,)), BlobStates()
+    ways = ("as it comes", f"matched as {spec.fov_deg:g} deg", "matched")
+    differ = {(fov, way): 0 for fov in phones for way in ways}
+    cost = {fov: 0.0 for fov in phones}
+    seen = 0
+    for pose in views(world, 20 * args.views, np.random.default_rng(args.seed)):
+        world.scene.place_robots(pose)
+        simulated = blob_state(detector.detect(world.camera.render(pose, world.scene)[0])[colour], states)
+        if simulated is None:
+            continue
+        for fov, phone in phones.items():
+            frame = phone.render(pose, world.scene)[0]
+            start = time.perf_counter()
+            matched = match_camera(frame, spec, fov)
+            cost[fov] += time.perf_counter() - start
+            for way, shown in zip(ways, (frame, match_camera(frame, spec), matched)):
+                differ[fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
+        seen += 1
+        if seen == args.views:
+            break
+    print(f"{seen} views of the foraging arena with food in the simulated {spec.width} x {spec.height} frame at "
+          f"{spec.fov_deg:g} deg (seed {args.seed}), flat-shaded; phone frames {width} x {height}")  # fmt: skip
+    print(f"{'phone fov':>9}  " + "  ".join(f"{'state differs, ' + way:>34}" for way in ways) + f"  {'matching, us':>12}")
+    for fov in phones:
+        print(f"{fov:>9g}  " + "  ".join(f"{differ[fov, way] / seen:>34.1%}" for way in ways) + f"  {1e6 * cost[fov] / seen:>12.0f}")
+
+
+if __name__ == "__main__":
+    main()
