@@ -326,8 +326,10 @@ def test_the_drop_after_fault_closes_the_link_when_its_time_is_up(fake_factory):
     try:
         assert fake.wait_for(lambda: fake.dropped_at is not None, timeout=10.0)
         assert fake.dropped_at >= connecting + 0.3
+        # Until the client sees the link gone: on a loaded machine its thread can take seconds.
+        deadline = time.monotonic() + 10.0
         with pytest.raises(RobotLinkError):
-            for _ in range(100):  # until the client sees the link gone
+            while time.monotonic() < deadline:
                 robot.drive(10, 10, 0.2)
                 time.sleep(0.02)
     finally:
