@@ -356,8 +356,10 @@ def test_the_fake_robot_knows_when_its_wheels_came_to_rest_by_a_stop_or_by_a_mov
 
 
 def test_a_step_on_stale_ir_is_refused(fake_factory, tmp_path):
-    fake = fake_factory(faults=Faults(stop_irs_after=0.5))
+    fake = fake_factory(faults=Faults(stop_irs_after=1.5))
     robot = connect(fake)
+    # The statuses stop 1.5 s after connecting: the first must have come by then, even on a loaded machine.
+    assert fake.wait_for(lambda: np.isfinite(robot.ir_age()), timeout=1.5), "no IR status came"
     run = Deployment(TableController(turn_away_table(tmp_path)), robot, None, Limits(clock=SPEED, max_ir_age=1.0))
     try:
         with pytest.raises(StaleData, match="an IR status is .* old"):
