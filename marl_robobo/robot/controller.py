@@ -17,7 +17,7 @@ import numpy as np
 
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
-from marl_robobo.sim.camera import match_camera
+from marl_robobo.sim.camera import match_camera, phone_view
 from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 from marl_robobo.tasks.single import remember_action
@@ -53,8 +53,7 @@ class TableController:
         table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
         self.table, self.task, self.detector = table, env.task, env.detector
         self.camera, self.camera_fov = env.world.camera.spec, camera_fov
-        if camera_fov is not None:  # a bad field of view is an error before the robot moves
-            match_camera(np.zeros((self.camera.height, self.camera.width, 3), np.uint8), self.camera, camera_fov)
+        phone_view(self.camera.width, self.camera.height, self.camera, camera_fov)  # a phone too narrow: an error before the robot moves
         self.rng, self.epsilon = np.random.default_rng(seed), check_epsilon(epsilon)
         self.allowed = allowed_actions(env.task.action_mask)
         self.memory: dict = {}

@@ -54,6 +54,38 @@ class CameraMismatch(ValueError):
     """A phone's frames cannot show what the simulated camera showed."""
 
 
+def check_fov(fov_deg: float) -> float:
+    """A camera's horizontal field of view (degrees), which lies between 0 and 180."""
+    if not 0 < fov_deg < 180:
+        raise CameraMismatch(f"a camera's horizontal field of view is between 0 and 180 degrees, got {fov_deg!r}")
+    return float(fov_deg)
+
+
+def phone_view(width: int, height: int, spec: CameraSpec, fov_deg: float | None = None) -> tuple[int, int]:
+    """The margins (px left and right, px above and below) that the camera ``spec``'s view
+    leaves in a phone's ``width`` x ``height`` frame of horizontal field of view ``fov_deg``
+    (None: the spec's): both are pinhole cameras on the same axis. A phone that sees less than
+    the spec, in width or height, is a :class:`CameraMismatch`."""
+    fov = spec.fov_deg if fov_deg is None else check_fov(fov_deg)
+    crop_w = width * math.tan(spec.fov / 2) / math.tan(math.radians(fov) / 2)  # px of the frame the spec's view spans
+    crop_h = crop_w * spec.height / spec.width
+    if crop_w > width + 0.5:
+        raise CameraMismatch(
+            f"a phone camera with a {fov:g} degree horizontal field of view sees less than the simulated camera "
+            f"at {spec.fov_deg:g} degrees: give the phone's field of view, or train with a narrower simulated camera"
+        )
+    if crop_h > height + 0.5:
+        def vertical(w, h, fov_rad):
+            return math.degrees(2 * math.atan(h / w * math.tan(fov_rad / 2)))
+
+        raise CameraMismatch(
+            f"a {width} x {height} frame with a {fov:g} degree horizontal field of view sees "
+            f"{vertical(width, height, math.radians(fov)):.1f} degrees vertically, less than the simulated "
+            f"{spec.width} x {spec.height} camera's {vertical(spec.width, spec.height, spec.fov):.1f}"
+        )
+    return max(0, round((width - crop_w) / 2)), max(0, round((height - crop_h) / 2))
+
+
 def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = None) -> np.ndarray:
     """A phone's BGR frame, of any size and orientation with horizontal field of view
     ``fov_deg`` (None: the spec's), as the camera ``spec`` would have seen it.
@@ -73,28 +105,8 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     frame = np.asarray(frame)
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or 0 in frame.shape:
         raise ValueError(f"expected a BGR uint8 frame of shape (height, width, 3), got {frame.dtype} {frame.shape}")
-    fov = spec.fov_deg if fov_deg is None else float(fov_deg)
-    if not 0 < fov < 180:
-        raise CameraMismatch(f"a camera's horizontal field of view is between 0 and 180 degrees, got {fov_deg!r}")
     height, width = frame.shape[:2]
-    if (width, height) == (spec.width, spec.height) and fov == spec.fov_deg:
+    x0, y0 = phone_view(width, height, spec, fov_deg)
+    if (width, height) == (spec.width, spec.height) and (fov_deg is None or fov_deg == spec.fov_deg):
         return frame
-    crop_w = width * math.tan(spec.fov / 2) / math.tan(math.radians(fov) / 2)  # px of the frame the spec's view spans
-    crop_h = crop_w * spec.height / spec.width
-    if crop_w > width + 0.5:
-        raise CameraMismatch(
-            f"a phone camera with a {fov:g} degree horizontal field of view sees less than the simulated camera "
-            f"at {spec.fov_deg:g} degrees: give the phone's field of view, or train with a narrower simulated camera"
-        )
-    if crop_h > height + 0.5:
-        def vertical(w, h, fov_rad):
-            return math.degrees(2 * math.atan(h / w * math.tan(fov_rad / 2)))
-
-        raise CameraMismatch(
-            f"a {width} x {height} frame with a {fov:g} degree horizontal field of view sees "
-            f"{vertical(width, height, math.radians(fov)):.1f} degrees vertically, less than the simulated "
-            f"{spec.width} x {spec.height} camera's {vertical(spec.width, spec.height, spec.fov):.1f}"
-        )
-    x0, y0 = max(0, round((width - crop_w) / 2)), max(0, round((height - crop_h) / 2))
-    centre = frame[y0 : height - y0, x0 : width - x0]
-    return cv2.resize(centre, (spec.width, spec.height), interpolation=cv2.INTER_AREA)
+    return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=cv2.INTER_AREA)
