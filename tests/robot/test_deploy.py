@@ -219,7 +219,7 @@ def test_connecting_to_nothing_is_a_clear_error():
         robot.connect()
 
 
-def test_phone_sized_frames_reach_the_table_as_the_simulated_camera_saw_them(fake_factory, make_scenario, tmp_path):
+def test_phone_sized_frames_reach_the_table_as_the_simulated_camera_saw_them(fake_factory, make_scenario):
     """The fake robot streams 480 x 640 portrait frames of an 80 degree camera, as a phone
     does. Told the phone's field of view, the controller finds the state the simulated frame
     gives (food close on the left); taking the phone for the simulated 60 degrees, it would see
