@@ -106,5 +106,5 @@ def test_a_notebook_run_from_its_folder_finds_the_results(results, tmp_path, mon
     assert any(o.get("output_type") == "display_data" for c in nb.cells for o in c.get("outputs", []))
 
 
-def test_five_notebooks_ship():
-    assert {p.stem for p in NOTEBOOKS} == {"obstacle_avoidance", "foraging", "predator_prey", "cotraining", "crossplay"}
+def test_six_notebooks_ship():
+    assert {p.stem for p in NOTEBOOKS} == {"obstacle_avoidance", "foraging", "predator_prey", "cotraining", "crossplay", "sim_to_real"}
