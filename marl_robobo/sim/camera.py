@@ -106,7 +106,7 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or 0 in frame.shape:
         raise ValueError(f"expected a BGR uint8 frame of shape (height, width, 3), got {frame.dtype} {frame.shape}")
     height, width = frame.shape[:2]
-    x0, y0 = phone_view(width, height, spec, fov_deg)
     if (width, height) == (spec.width, spec.height) and (fov_deg is None or fov_deg == spec.fov_deg):
         return frame
+    x0, y0 = phone_view(width, height, spec, fov_deg)
     return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=cv2.INTER_AREA)
