@@ -15,15 +15,12 @@ Run: ``python benchmarks/bench_jpeg.py``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 
 import numpy as np
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import Camera
 from marl_robobo.sim.reality import jpeg_round_trip
-from marl_robobo.sim.scenario import COLOURS
 from marl_robobo.tasks.perception import BlobStates
 
 
@@ -56,8 +53,8 @@ def main() -> None:
     world = World(scenario, seed=args.seed)
     world.reset()
     spec = scenario.camera
-    large = dataclasses.replace(spec, width=spec.width * args.scale, height=spec.height * args.scale)
-    cameras = {spec.width: world.camera, large.width: Camera(large, COLOURS[scenario.arena.floor_colour])}
+    large = world.camera.resized(spec.width * args.scale, spec.height * args.scale)
+    cameras = {spec.width: world.camera, large.spec.width: large}
     detector, states = BlobDetector((scenario.food.colour,)), BlobStates()
     changed = {(w, q): 0 for w in cameras for q in args.qualities}
     moved = {(w, q): [] for w in cameras for q in args.qualities}

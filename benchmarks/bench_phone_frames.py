@@ -15,14 +15,13 @@ Run: ``python benchmarks/bench_phone_frames.py``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
 from bench_jpeg import blob_state, views
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import Camera, match_camera
+from marl_robobo.sim.camera import match_camera
 from marl_robobo.tasks.perception import BlobStates
 
 
@@ -42,7 +41,7 @@ def main() -> None:
     if min(args.fovs) < spec.fov_deg:
         parser.error(f"--fovs: a phone narrower than the simulated camera's {spec.fov_deg:g} degrees cannot show its view")
     width, height = args.size
-    phones = {fov: Camera(dataclasses.replace(spec, width=width, height=height, fov_deg=fov), world.camera.floor_colour) for fov in args.fovs}
+    phones = {fov: world.camera.resized(width, height, fov) for fov in args.fovs}
     detector, states = BlobDetector((colour,)), BlobStates()
     ways = ("as it comes", f"matched as {spec.fov_deg:g} deg", "matched")
     differ = {(fov, way): 0 for fov in phones for way in ways}

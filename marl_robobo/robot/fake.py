@@ -36,7 +36,6 @@ import numpy as np
 
 from marl_robobo.robot import wire
 from marl_robobo.sim import World, load_scenario
-from marl_robobo.sim.camera import Camera, check_fov
 from marl_robobo.sim.reality import load_reality
 from marl_robobo.sim.scenario import Scenario
 
@@ -277,8 +276,7 @@ class FakeRobobo:
         width, height = frame_size or (spec.width, spec.height)
         if width < 1 or height < 1:
             raise ValueError(f"a frame size is two positive numbers of pixels (width, height), got {frame_size!r}")
-        fov = spec.fov_deg if fov_deg is None else check_fov(fov_deg)
-        phone = Camera(dataclasses.replace(spec, width=int(width), height=int(height), fov_deg=fov), self.world.camera.floor_colour)
+        phone = self.world.camera.resized(width, height, fov_deg)
         camera = self.world.reality.camera
         phone.recolour(camera.adjust_colours if camera.changes_colours else None)
         blur = camera.blur * phone.focal / self.world.camera.focal  # sigma in the phone's pixels

@@ -7,6 +7,7 @@ that blob positions and sizes keep the meaning a table learned them with.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -28,6 +29,13 @@ class Camera:
         self.column_angles = np.arctan(((spec.width / 2.0) - (np.arange(spec.width) + 0.5)) / self.focal)
         self.floor_colour = floor_colour
         self.background = self.nominal_background = self._background(floor_colour, SKY)
+
+    def resized(self, width: int, height: int, fov_deg: float | None = None) -> "Camera":
+        """The same camera, on the same mount and over the same floor, with frames of
+        ``width`` x ``height`` px at a horizontal field of view ``fov_deg`` (None: this one's),
+        as a phone's own are; in nominal colours (see :meth:`recolour`)."""
+        fov = self.spec.fov_deg if fov_deg is None else check_fov(fov_deg)
+        return Camera(dataclasses.replace(self.spec, width=int(width), height=int(height), fov_deg=fov), self.floor_colour)
 
     def _background(self, floor, sky) -> np.ndarray:
         spec = self.spec

@@ -1,12 +1,10 @@
 """The phone camera: real rendered frames, read by the OpenCV blob detector."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import Camera, CameraMismatch, match_camera
+from marl_robobo.sim.camera import CameraMismatch, match_camera
 from marl_robobo.tasks.perception import BlobStates
 
 GREEN = BlobDetector(("green",))
@@ -95,9 +93,8 @@ def test_frames_are_rendered_again_after_a_step(make_scenario):
 PHONE = (480, 640)  # a Robobo's frames: portrait
 
 
-def phone_camera(world: World, fov_deg: float, size=PHONE) -> Camera:
-    spec = dataclasses.replace(world.camera.spec, width=size[0], height=size[1], fov_deg=fov_deg)
-    return Camera(spec, world.camera.floor_colour)
+def phone_camera(world: World, fov_deg: float):
+    return world.camera.resized(*PHONE, fov_deg)
 
 
 def test_a_phone_frame_matched_to_the_camera_shows_the_blob_where_and_as_large_as_the_simulated_one(make_scenario):
