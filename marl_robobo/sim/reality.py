@@ -4,8 +4,9 @@ A profile (a TOML file under ``scenarios/reality/``, parsed and validated like a
 how a robot differs from the nominal simulator, in three sections:
 
 - ``[actuation]``: a gain per wheel, a command dead zone and saturation, random disturbance
-  force and torque on the body in every physics substep (the robot slips by what the pushes
-  move it, added up over the control step), command latency, control-period
+  force and torque on the body in every physics substep while its wheels drive (the robot
+  slips by what the pushes move it, added up over the control step; a robot whose commands
+  stop or stall both wheels is held by its motors), command latency, control-period
   jitter, and a blocking move that returns early (the real robot reports a timed move done
   about 100 ms before its end, so the next command replaces it that much sooner);
 - ``[ir]``: the response curve, a gain and offset per sensor (a common value and a spread drawn
@@ -51,7 +52,7 @@ class ActuationReality:
     right_gain: float = bounded_field(1.0, 0.0, 2.0)  # multiplier on the right wheel's speed
     dead_zone: float = bounded_field(0.0, 0.0, 100.0)  # command units: a wheel does not turn below this
     saturation: float = bounded_field(100.0, 0.0, 100.0, strict=True)  # command units: commands clip to +-this
-    force_std: float = bounded_field(0.0, 0.0, 10.0)  # N, random push on the body per substep and axis (the wheels slip)
+    force_std: float = bounded_field(0.0, 0.0, 10.0)  # N, random push on the body per substep and axis while it drives (the wheels slip)
     torque_std: float = bounded_field(0.0, 0.0, 1.0)  # N m, random twist of the body per substep
     latency: float = bounded_field(0.0, 0.0, 1.0)  # s a new command takes effect late (in whole substeps)
     period_jitter: float = bounded_field(0.0, 0.0, 1.0)  # s: a control step lasts up to this longer or shorter

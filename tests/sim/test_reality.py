@@ -183,11 +183,31 @@ def test_a_blocking_move_that_ends_early_shortens_the_step(make_scenario):
     assert 0.3 * full < short < 0.7 * full
 
 
-def test_disturbance_forces_move_the_robot_reproducibly(make_scenario):
+def test_disturbance_forces_move_a_driving_robot_reproducibly(make_scenario):
     pushed = profile(actuation={"force_std": 1.0, "torque_std": 0.05})
-    a, b = (drive(lone_robot(make_scenario, pushed, seed=3), 0, 0, 20) for _ in range(2))
+    a, b = (drive(lone_robot(make_scenario, pushed, seed=3), 40, 40, 20) for _ in range(2))
     assert np.array_equal(a, b)
-    assert not np.allclose(a, lone_robot(make_scenario).poses[0], atol=1e-4)
+    assert not np.allclose(a, drive(lone_robot(make_scenario), 40, 40, 20), atol=1e-4)
+
+
+def test_a_robot_at_rest_is_held_by_its_motors_and_not_pushed(make_scenario):
+    pushed = profile(actuation={"force_std": 1.0, "torque_std": 0.05, "dead_zone": 15.0})
+    for left, right in ((0, 0), (10, -10)):  # stopped, and stalled in the dead zone
+        world = lone_robot(make_scenario, pushed, seed=3)
+        start = world.poses[0].copy()
+        assert np.array_equal(drive(world, left, right, 20), start)
+    # Every robot draws its pushes at rest too: one robot's rest changes no other's pushes.
+    two = '[[robots]]\nname = "a"\nstart = { x = 0.4, y = 0.4 }\n[[robots]]\nname = "b"\nstart = { x = 0.4, y = 1.6 }'
+    worlds = [World(make_scenario(robots=two), seed=3, reality=pushed) for _ in range(2)]
+    for world, a_command in zip(worlds, ((0, 0), (40, 40))):
+        world.reset()
+        world.set_wheels(0, *a_command)
+        world.set_wheels(1, 40, 40)
+        for _ in range(20):
+            world.step()
+    assert np.array_equal(worlds[0].poses[1], worlds[1].poses[1])
+    assert not np.allclose(worlds[0].poses[0], worlds[1].poses[0])
+    assert worlds[0].rng.random() == worlds[1].rng.random()
 
 
 def test_period_jitter_varies_the_step_length(make_scenario):
