@@ -8,7 +8,12 @@ simulated frame, and the same views through a portrait phone camera at each ``--
 and prints how often the blob state differs from the simulated frame's: for the phone frame as
 it comes, matched to the camera (:func:`~marl_robobo.sim.camera.match_camera`) as though the
 phone saw 60 degrees, and matched with its true field of view; then what matching costs.
-The renderings are flat-shaded.
+A second table adds pixel noise (each ``--noise`` std per simulated pixel; by default
+``robobo_hardware``'s 3, and 10 and 25 for noisier phones) to the simulated frame and, scaled as the fake robot scales it (that many times
+stronger as a simulated pixel spans phone pixels across), to the phone's, and counts how often
+the state then differs from the clean simulated frame's: on the noisy simulated frame, and on
+the noisy phone frame matched by averaging (``INTER_AREA``, as ``match_camera`` does) or by
+sampling (``INTER_LINEAR``). The renderings are flat-shaded.
 Run: ``python benchmarks/bench_phone_frames.py``.
 """
 
@@ -17,11 +22,13 @@ from __future__ import annotations
 import argparse
 import time
 
+import cv2
 import numpy as np
 from bench_jpeg import blob_state, views
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import match_camera
+from marl_robobo.sim.camera import match_camera, phone_view
+from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.tasks.perception import BlobStates
 
 
@@ -31,9 +38,13 @@ def main() -> None:
     parser.add_argument("--fovs", type=float, nargs="+", default=[60.0, 70.0, 80.0], help="the phone's horizontal field of view, degrees")
     parser.add_argument("--size", type=int, nargs=2, default=[480, 640], metavar=("WIDTH", "HEIGHT"), help="the phone's frames")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--noise", type=float, nargs="+", default=[load_reality("robobo_hardware").camera.pixel_noise, 10.0, 25.0],
+                        help="pixel noise stds per simulated pixel (0..255 scale)")  # fmt: skip
     args = parser.parse_args()
     if args.views < 1 or min(args.size) < 1:
         parser.error("--views and --size must be at least 1")
+    if min(args.noise) <= 0:
+        parser.error("--noise must be positive")
     scenario = load_scenario("foraging")
     world = World(scenario, seed=args.seed)
     world.reset()
@@ -46,12 +57,20 @@ def main() -> None:
     ways = ("as it comes", f"matched as {spec.fov_deg:g} deg", "matched")
     differ = {(fov, way): 0 for fov in phones for way in ways}
     cost = {fov: 0.0 for fov in phones}
+    noise_rng = np.random.default_rng(args.seed + 1)
+    simulated_noise = {std: NoiseBank(std, noise_rng) for std in args.noise}
+    phone_noise = {(std, fov): NoiseBank(std * phone.focal / world.camera.focal, noise_rng) for std in args.noise for fov, phone in phones.items()}
+    noisy_ways = ("simulated", "phone, averaged", "phone, sampled")
+    noisy_differ = {(std, fov, way): 0 for std in args.noise for fov in phones for way in noisy_ways}
     seen = 0
     for pose in views(world, 20 * args.views, np.random.default_rng(args.seed)):
         world.scene.place_robots(pose)
-        simulated = blob_state(detector.detect(world.camera.render(pose, world.scene)[0])[colour], states)
+        simulated_frame = world.camera.render(pose, world.scene)[0]
+        simulated = blob_state(detector.detect(simulated_frame)[colour], states)
         if simulated is None:
             continue
+        noisy_simulated = {std: blob_state(detector.detect(bank.add(simulated_frame))[colour], states) != simulated
+                           for std, bank in simulated_noise.items()}  # fmt: skip
         for fov, phone in phones.items():
             frame = phone.render(pose, world.scene)[0]
             start = time.perf_counter()
@@ -59,6 +78,13 @@ def main() -> None:
             cost[fov] += time.perf_counter() - start
             for way, shown in zip(ways, (frame, match_camera(frame, spec), matched)):
                 differ[fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
+            x0, y0 = phone_view(width, height, spec, fov)
+            for std in args.noise:
+                noisy = phone_noise[std, fov].add(frame)
+                sampled = cv2.resize(noisy[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=cv2.INTER_LINEAR)
+                noisy_differ[std, fov, "simulated"] += noisy_simulated[std]
+                for way, shown in zip(noisy_ways[1:], (match_camera(noisy, spec, fov), sampled)):
+                    noisy_differ[std, fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
         seen += 1
         if seen == args.views:
             break
@@ -67,6 +93,11 @@ def main() -> None:
     print(f"{'phone fov':>9}  " + "  ".join(f"{'state differs, ' + way:>34}" for way in ways) + f"  {'matching, us':>12}")
     for fov in phones:
         print(f"{fov:>9g}  " + "  ".join(f"{differ[fov, way] / seen:>34.1%}" for way in ways) + f"  {1e6 * cost[fov] / seen:>12.0f}")
+    print("with pixel noise (std per simulated pixel, scaled per phone pixel), the state differs from the clean simulated frame's:")
+    print(f"{'noise':>5} {'phone fov':>9}  " + "  ".join(f"{'noisy, ' + way:>24}" for way in noisy_ways))
+    for std in args.noise:
+        for fov in phones:
+            print(f"{std:>5g} {fov:>9g}  " + "  ".join(f"{noisy_differ[std, fov, way] / seen:>24.1%}" for way in noisy_ways))
 
 
 if __name__ == "__main__":

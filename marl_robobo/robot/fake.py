@@ -10,8 +10,9 @@ faster. The profile's timing and reporting fields (latency, jitter, blocking mov
 status period, frame delay, JPEG) are left out there: the server's own clock, the link and the
 protocol provide them. With ``frame_size`` or ``fov_deg`` the frames are the phone's own shape
 (a Robobo's are 480 x 640 portrait) and field of view, rendered by the same camera model with
-the profile's colours, tilt and blur (scaled to the frame); the profile's pixel noise, given
-per simulated pixel, is left out there.
+the profile's colours, tilt, blur and pixel noise, each scaled to the frame: the noise, given
+per simulated pixel, is that many times stronger per phone pixel as a simulated pixel spans
+phone pixels across, so that it averages down to the profile's over a simulated pixel's area.
 
 Faults can be injected: the link dropped after some seconds (the server then stops listening,
 as a robot gone from the network), IR statuses or frames stopped, every reply delayed.
@@ -36,7 +37,7 @@ import numpy as np
 
 from marl_robobo.robot import wire
 from marl_robobo.sim import World, load_scenario
-from marl_robobo.sim.reality import load_reality
+from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.sim.scenario import Scenario
 
 
@@ -268,8 +269,8 @@ class FakeRobobo:
 
     def _phone_camera(self, frame_size: tuple[int, int] | None, fov_deg: float | None):
         """A camera of the phone's frame size (width, height; None: the world's) and field of
-        view (None: the world's), with the blur the profile gives at the world's frame size
-        scaled to it; None where both are the world's."""
+        view (None: the world's), with the blur and the pixel noise the profile gives at the
+        world's frame size scaled to it; None where both are the world's."""
         spec = self.world.camera.spec
         if frame_size is None and fov_deg is None:
             return None
@@ -279,16 +280,22 @@ class FakeRobobo:
         phone = self.world.camera.resized(width, height, fov_deg)
         camera = self.world.reality.camera
         phone.recolour(camera.adjust_colours if camera.changes_colours else None)
-        blur = camera.blur * phone.focal / self.world.camera.focal  # sigma in the phone's pixels
-        return phone, blur
+        scale = phone.focal / self.world.camera.focal  # phone pixels across a simulated one
+        noise = None
+        if camera.pixel_noise:  # drawn now: a bank of phone-sized frames takes a moment
+            noise = NoiseBank(camera.pixel_noise * scale, self.world.rng)
+            noise.draw((height, width, 3))
+        return phone, camera.blur * scale, noise
 
     def _frame(self) -> np.ndarray:
         """The frame the phone sends now."""
         if self._phone is None:
             return self.world.camera_frame(0)
-        phone, blur = self._phone
+        phone, blur, noise = self._phone
         frame = phone.render(self.world.poses, self.world.scene)[0]
-        return cv2.GaussianBlur(frame, (0, 0), blur) if blur else frame
+        if blur:
+            frame = cv2.GaussianBlur(frame, (0, 0), blur)
+        return noise.add(frame) if noise is not None else frame
 
     # ------------------------------------------------------------------ the robot
 

@@ -101,9 +101,9 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     Both are pinhole cameras on the same axis, so the spec's view is the frame's centre: the
     part that spans the spec's horizontal field of view, as high as the spec's aspect makes
     it, averaged down to the spec's size (``INTER_AREA``, as a sensor's pixels gather light: a
-    real frame's texture and noise then average out rather than alias, where sampling the
-    centre of each pixel, as the renderer does, would match flat renders a little closer;
-    ``benchmarks/bench_phone_frames.py``).
+    real frame's texture and noise then average out rather than alias; sampling the centre of
+    each pixel, as the renderer does, matches a quiet flat render a little closer and lets a
+    noisy frame's noise through, ``benchmarks/bench_phone_frames.py``).
     Without this, a 480 x 640 portrait frame of a 60 degree camera would show a blob at 0.56
     times the share of the frame it fills in the simulated 64 x 48 one, and more of the floor.
     A frame that already has the spec's size and field of view is returned as it is. A phone

@@ -289,7 +289,25 @@ def with_values(profile: RealityProfile, values: dict[str, object]) -> RealityPr
 
 # --------------------------------------------------------------------------- one episode of a profile
 
-_NOISE_BANK = 16  # noise frames drawn per episode
+class NoiseBank:
+    """Gaussian pixel noise of std ``std`` (0..255 scale) on uint8 frames, drawn from ``rng``
+    into a bank of ``size`` noise frames at the first frame, one of them picked at random for
+    each frame: fresh-looking noise at the cost of two saturating adds."""
+
+    def __init__(self, std: float, rng: np.random.Generator, size: int = 16):
+        self.std, self.rng, self.size = std, rng, size
+        self._bank: list[tuple[np.ndarray, np.ndarray]] | None = None
+
+    def draw(self, shape: tuple[int, ...]) -> None:
+        """Draw the bank for frames of ``shape`` now (a large one takes a moment)."""
+        self._bank = [_split_noise(self.std * self.rng.standard_normal(shape)) for _ in range(self.size)]
+
+    def add(self, frame: np.ndarray) -> np.ndarray:
+        """The frame with noise added, saturated to 0..255."""
+        if self._bank is None:
+            self.draw(frame.shape)
+        up, down = self._bank[int(self.rng.integers(self.size))]
+        return cv2.subtract(cv2.add(frame, up), down)
 
 
 def _split_noise(noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -361,7 +379,7 @@ class RealityEpisode:
         self._next_status = 0.0
         self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
         self._delivered: list[np.ndarray | None] = [None] * n_robots
-        self._noise_bank: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self._noise = NoiseBank(profile.camera.pixel_noise, rng)  # the episode's noise frames
         # Sections that change nothing here pass their data through (the response curve is the
         # world's; the colours and the tilt are in the world's rendering).
         self._perturbs_ir = dataclasses.replace(ir, response="scenario") != IRReality()
@@ -422,12 +440,7 @@ class RealityEpisode:
         if cam.blur:
             frame = cv2.GaussianBlur(frame, (0, 0), cam.blur)
         if cam.pixel_noise:
-            # Gaussian noise, drawn per episode into a bank of frames, one picked at random per
-            # frame: fresh-looking noise at the cost of two saturating adds.
-            if self._noise_bank is None:
-                self._noise_bank = [_split_noise(cam.pixel_noise * self.rng.standard_normal(frame.shape)) for _ in range(_NOISE_BANK)]
-            up, down = self._noise_bank[int(self.rng.integers(_NOISE_BANK))]
-            frame = cv2.subtract(cv2.add(frame, up), down)
+            frame = self._noise.add(frame)
         if cam.jpeg_quality:
             frame = jpeg_round_trip(frame, cam.jpeg_quality)
         return frame

@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 
+import cv2
 import numpy as np
 import pytest
 
@@ -21,7 +22,7 @@ from marl_robobo.robot.deploy import Deployment, Limits, StaleData
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
 from marl_robobo.sim import BlobDetector, World
-from marl_robobo.sim.camera import CameraMismatch
+from marl_robobo.sim.camera import CameraMismatch, match_camera
 from marl_robobo.sim.geometry import IR_NAMES
 from marl_robobo.tasks.single import OA_STATES
 
@@ -241,6 +242,34 @@ def test_phone_sized_frames_reach_the_table_as_the_simulated_camera_saw_them(fak
     assert TableController(table).decide(np.zeros(8), streamed).state_name == "target_far_left"
     with pytest.raises(CameraMismatch, match="sees less"):  # a phone narrower than the camera the table saw through
         TableController(table, camera_fov=50.0)
+
+
+def test_the_fakes_phone_frames_carry_the_profiles_pixel_noise_scaled_to_their_pixels():
+    """robobo_hardware gives pixel noise of std 3 per simulated pixel. On 480 x 640 frames of an
+    80 degree phone, a simulated pixel spans about 5 phone pixels across: the noise is that much
+    stronger per phone pixel, and matched down to the camera it is the profile's again."""
+    fake = FakeRobobo("foraging", frame_size=(480, 640), fov_deg=80.0)
+    phone, blur, noise = fake._phone
+    clean = cv2.GaussianBlur(phone.render(fake.world.poses, fake.world.scene)[0], (0, 0), blur)
+    frames = [fake._frame() for _ in range(3)]
+    assert not np.array_equal(frames[0], frames[1]) or not np.array_equal(frames[1], frames[2])  # fresh noise
+    spec, std = fake.world.camera.spec, fake.profile.camera.pixel_noise
+    per_phone_pixel = (frames[0].astype(float) - clean).std()
+    assert 4 * std < per_phone_pixel < 6 * std
+    matched = (match_camera(frames[0], spec, 80.0).astype(float) - match_camera(clean, spec, 80.0)).std()
+    assert 0.8 * std < matched < 1.1 * std  # saturation at 0 and 255 takes a little off
+    quiet = FakeRobobo("foraging", profile="nominal", frame_size=(480, 640), fov_deg=80.0)
+    assert np.array_equal(quiet._frame(), quiet._frame())
+
+
+def test_the_fake_robot_at_rest_stays_where_it_is(fake_factory):
+    """robobo_hardware's random pushes stand for the wheels' slip: a robot whose wheels are
+    stopped is held by its motors, and its pose does not drift while it waits."""
+    fake = fake_factory(profile="robobo_hardware")
+    start = fake.pose
+    steps = fake.steps
+    assert fake.wait_for(lambda: fake.steps >= steps + 60, timeout=10.0)  # 2 s of the robot's time
+    assert fake.pose == start
 
 
 def test_deploy_on_a_fake_phones_frames_runs_from_the_command_line(tmp_path):
