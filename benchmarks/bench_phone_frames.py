@@ -9,11 +9,12 @@ and prints how often the blob state differs from the simulated frame's: for the 
 it comes, matched to the camera (:func:`~marl_robobo.sim.camera.match_camera`) as though the
 phone saw 60 degrees, and matched with its true field of view; then what matching costs.
 A second table adds pixel noise (each ``--noise`` std per simulated pixel; by default
-``robobo_hardware``'s 3, and 10 and 25 for noisier phones) to the simulated frame and, scaled as the fake robot scales it (that many times
-stronger as a simulated pixel spans phone pixels across), to the phone's, and counts how often
-the state then differs from the clean simulated frame's: on the noisy simulated frame, and on
-the noisy phone frame matched by averaging (``INTER_AREA``, as ``match_camera`` does) or by
-sampling (``INTER_LINEAR``). The renderings are flat-shaded.
+``robobo_hardware``'s 3, and 10 and 25 for noisier phones) to the simulated frame and, scaled
+as the fake robot scales it (that many times stronger as a simulated pixel spans phone pixels
+across), to the phone's, and counts how often the state then differs from the clean simulated
+frame's: on the noisy simulated frame, and on the noisy phone frame matched by averaging
+(``INTER_AREA``, as ``match_camera`` does) or by sampling (``INTER_LINEAR``). The renderings
+are flat-shaded.
 Run: ``python benchmarks/bench_phone_frames.py``.
 """
 
