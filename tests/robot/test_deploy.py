@@ -304,8 +304,10 @@ def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path)
     assert run.steps == 300 and run.summary["stopped_by"] == "finished 300 steps"
     # A random walk there crashes about 65 times per 1000 steps (20 in 300); this table 1 in 1000 in the env.
     # On the fake robot's real-time clock the run differs with the machine's load: 0 to 2 crashes
-    # in 26 runs on an idle and a busy machine, once 4 among a whole test suite's processes.
-    assert fake.crashes <= 5, fake.crashes
+    # in 64 runs on an idle machine and beside one to three busy loops; among a whole test suite's
+    # processes, 4 once and 6 once (the control loop held back, it seems, long enough for the
+    # robot to drive on blind).
+    assert fake.crashes <= 8, fake.crashes
     assert run.summary["actions"]["forwards"] > 100 and len(run.summary["actions"]) >= 2  # it drives and turns
     with open(tmp_path / "deploy.csv") as f:
         rows = list(csv.DictReader(f))
