@@ -28,7 +28,7 @@ import numpy as np
 from bench_jpeg import blob_state, views
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import match_camera, phone_view
+from marl_robobo.sim.camera import match_camera
 from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.tasks.perception import BlobStates
 
@@ -79,12 +79,11 @@ def main() -> None:
             cost[fov] += time.perf_counter() - start
             for way, shown in zip(ways, (frame, match_camera(frame, spec), matched)):
                 differ[fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
-            x0, y0 = phone_view(width, height, spec, fov)
             for std in args.noise:
                 noisy = phone_noise[std, fov].add(frame)
-                sampled = cv2.resize(noisy[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=cv2.INTER_LINEAR)
                 noisy_differ[std, fov, "simulated"] += noisy_simulated[std]
-                for way, shown in zip(noisy_ways[1:], (match_camera(noisy, spec, fov), sampled)):
+                averaged, sampled = (match_camera(noisy, spec, fov, interpolation) for interpolation in (cv2.INTER_AREA, cv2.INTER_LINEAR))
+                for way, shown in zip(noisy_ways[1:], (averaged, sampled)):
                     noisy_differ[std, fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
         seen += 1
         if seen == args.views:

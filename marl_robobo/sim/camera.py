@@ -94,7 +94,7 @@ def phone_view(width: int, height: int, spec: CameraSpec, fov_deg: float | None 
     return max(0, round((width - crop_w) / 2)), max(0, round((height - crop_h) / 2))
 
 
-def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = None) -> np.ndarray:
+def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = None, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
     """A phone's BGR frame, of any size and orientation with horizontal field of view
     ``fov_deg`` (None: the spec's), as the camera ``spec`` would have seen it.
 
@@ -103,7 +103,8 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     it, averaged down to the spec's size (``INTER_AREA``, as a sensor's pixels gather light: a
     real frame's texture and noise then average out rather than alias; sampling the centre of
     each pixel, as the renderer does, matches a quiet flat render a little closer and lets a
-    noisy frame's noise through, ``benchmarks/bench_phone_frames.py``).
+    noisy frame's noise through, ``benchmarks/bench_phone_frames.py``; ``interpolation``
+    takes another of OpenCV's).
     Without this, a 480 x 640 portrait frame of a 60 degree camera would show a blob at 0.56
     times the share of the frame it fills in the simulated 64 x 48 one, and more of the floor.
     A frame that already has the spec's size and field of view is returned as it is. A phone
@@ -117,4 +118,4 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     if (width, height) == (spec.width, spec.height) and (fov_deg is None or fov_deg == spec.fov_deg):
         return frame
     x0, y0 = phone_view(width, height, spec, fov_deg)
-    return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=cv2.INTER_AREA)
+    return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=interpolation)

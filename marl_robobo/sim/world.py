@@ -293,7 +293,7 @@ class World:
             robot.motion = motion
         self._held_motions = new
         if act.force_std or act.torque_std:
-            self._slip(substeps, [bool(speed or turn) for _, speed, turn in new])
+            self._slip(substeps)
         return self._end_step(substeps)
 
     def _run_substeps(self, substeps: int) -> None:
@@ -313,9 +313,9 @@ class World:
                     self._eat(robot_index, food)
                 self._pending_food.clear()
 
-    def _slip(self, substeps: int, driving: list[bool]) -> None:
-        """Random pushes on every robot whose wheels the step's commands turn (``driving``),
-        independent in each substep: force x, y (N, std ``force_std``) and torque (N m, std
+    def _slip(self, substeps: int) -> None:
+        """Random pushes on every robot whose wheels the step's commands turn, independent in
+        each substep: force x, y (N, std ``force_std``) and torque (N m, std
         ``torque_std``). The wheels' grip would cancel a push under the traction limit in this
         rigid model; a real robot's wheels slip while they drive, so each push moves the robot
         by what it moves a free body in a substep (F dt^2 / m). A robot whose commands hold it
@@ -326,8 +326,8 @@ class World:
         pushes."""
         act, dt2, root = self.reality.actuation, self._dt * self._dt, math.sqrt(substeps)
         force, twist = root * act.force_std, root * act.torque_std
-        for robot, moved, (nx, ny, nt) in zip(self.robots, driving, self.rng.standard_normal((len(self.robots), 3)).tolist()):
-            if not moved:
+        for robot, (nx, ny, nt) in zip(self.robots, self.rng.standard_normal((len(self.robots), 3)).tolist()):
+            if not (robot.forward_speed or robot.turn_rate):  # at rest: the step's commands turn no wheel
                 continue
             fx, fy, torque = nx * force, ny * force, nt * twist
             body = robot._body_ptr
