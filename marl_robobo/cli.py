@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from marl_robobo.sim import World, builtin_scenarios, load_scenario
 from marl_robobo.sim.render import compose, save_video
+from marl_robobo.sim.vision import DEFAULT_THRESHOLDS
 from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
 
 TASKS = ["obstacle_avoidance", "foraging", "predator_prey"]
@@ -410,6 +411,23 @@ def _frame_size(ctx, param, value: str | None) -> tuple[int, int] | None:
     return int(width), int(height)
 
 
+def _check_robot(robot: str, **fake_only) -> None:
+    """A --robot that names a bad scenario, or a real robot with options only a fake one
+    takes (``fake_only``, by option name), is an error before anything starts."""
+    from marl_robobo.robot.deploy import parse_robot
+
+    try:
+        _, _, scenario = parse_robot(robot)
+        if scenario:
+            load_scenario(scenario)
+    except (KeyError, FileNotFoundError, ValueError) as err:
+        raise click.BadParameter(message_of(err), param_hint="--robot") from None
+    given = [f"--{name.replace('_', '-')}" for name, value in fake_only.items() if value]
+    if given and not scenario:
+        raise click.BadParameter(f"a real robot sends its own frames: {' and '.join(given)} {'is' if len(given) == 1 else 'are'} "
+                                 "for --robot sim:SCENARIO", param_hint=given[0])  # fmt: skip
+
+
 @main.command("fake-robobo")
 @click.option("--scenario", default="oa_obstacles", show_default=True, help="Scenario name or .toml file the robot lives in.")
 @click.option("--profile", default="robobo_hardware", show_default=True, help="Reality profile of the simulated robot.")
@@ -477,18 +495,10 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     """
     from marl_robobo.learning import QTable, QTableMismatch
     from marl_robobo.robot.deploy import deploy as run
-    from marl_robobo.robot.deploy import parse_robot
     from marl_robobo.robot.real import RobotLinkError
     from marl_robobo.sim.camera import CameraMismatch
 
-    try:
-        _, _, scenario = parse_robot(robot)
-        if scenario:
-            load_scenario(scenario)  # a bad scenario is named before anything starts
-    except (KeyError, FileNotFoundError, ValueError) as err:
-        raise click.BadParameter(message_of(err), param_hint="--robot") from None
-    if frame_size and not scenario:
-        raise click.BadParameter("a real robot sends its own frames: --frame-size is for --robot sim:SCENARIO", param_hint="--frame-size")
+    _check_robot(robot, frame_size=frame_size)
     path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
     try:
         table = QTable.load(path)
@@ -520,6 +530,52 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     code = {"finished": 0, "interrupted": 130, "stopped": 1}[summary["outcome"]]
     if code:
         raise SystemExit(code)
+
+
+@main.command("measure-fov")
+@click.option("--robot", required=True, help="HOST[:ROBOT_ID] of a Robobo, or sim:SCENARIO to start a fake one here.")
+@click.option("--width", "card_width", type=click.FloatRange(0, min_open=True), required=True, help="The card's width, m.")
+@click.option("--distance", type=click.FloatRange(0, min_open=True), required=True,
+              help="From the phone's lens to the card's centre, straight, m.")  # fmt: skip
+@click.option("--colour", type=click.Choice(list(DEFAULT_THRESHOLDS)), default="green", show_default=True,
+              help="The card's colour (the blob detector's).")  # fmt: skip
+@click.option("--frames", type=click.IntRange(1), default=10, show_default=True, help="Frames to measure on.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("camera_fov"), show_default=True,
+              help="Write fov.json and fov.png (the last frame, with what was measured) here.")  # fmt: skip
+@click.option("--profile", default="robobo_hardware", show_default=True, help="With sim:SCENARIO, the fake robot's profile.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--frame-size", callback=_frame_size, metavar="WxH",
+              help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
+@click.option("--fov", type=_FOV, help="With sim:SCENARIO, the fake robot's frames' horizontal field of view, degrees.")
+def measure_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, fov):
+    """Measure the horizontal field of view of a Robobo's phone, for `deploy --camera-fov`.
+
+    Stand a flat card of a plain colour square to the robot, its centre near the middle of
+    the phone's frame, in front of a plain background; give its width and the straight
+    distance from the lens to its centre. The robot does not move. The field of view comes
+    from the card's width in pixels on its centre line (pinhole camera), as the median over
+    the frames. `--robot sim:camera_target --frame-size 480x640 --fov 80 --colour blue
+    --width 0.1 --distance 0.35` measures a fake robot's.
+    """
+    from marl_robobo.robot.calibrate import TargetNotMeasurable, measure_robot_fov
+    from marl_robobo.robot.real import RobotLinkError
+
+    _check_robot(robot, frame_size=frame_size, fov=fov)
+    try:
+        measured = measure_robot_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, fov)
+    except TargetNotMeasurable as err:
+        raise click.ClickException(f"{err} (what the phone saw: {out / 'fov.png'})") from None
+    except ValueError as err:
+        raise click.BadParameter(str(err), param_hint="--width/--distance") from None
+    except RobotLinkError as err:
+        raise click.ClickException(str(err)) from None
+    right, below = measured.offset
+    click.echo(f"horizontal field of view: {measured.fov_deg:.1f} degrees ({measured.frames} frames of "
+               f"{measured.frame_size[0]} x {measured.frame_size[1]}: {measured.low_deg:.1f} to {measured.high_deg:.1f}); "
+               f"the card {measured.width_px:.1f} px wide, its centre {abs(right):.1%} {'right of' if right >= 0 else 'left of'} "
+               f"and {abs(below):.1%} {'below' if below >= 0 else 'above'} the frame's centre")  # fmt: skip
+    click.echo(f"deploy with --camera-fov {measured.fov_deg:.1f}")
+    click.echo(f"wrote {out / 'fov.json'}, {out / 'fov.png'}")
 
 
 @main.command()

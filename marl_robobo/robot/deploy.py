@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from marl_robobo.robot.controller import TableController
+from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError
 from marl_robobo.sim.geometry import IR_NAMES
 
@@ -200,6 +201,25 @@ def parse_robot(robot: str) -> tuple[str, int | None, str | None]:
         raise ValueError(f"expected HOST[:ROBOT_ID] with an integer id, got {robot!r}") from None
 
 
+def robot_address(
+    stack: contextlib.ExitStack, robot: str, profile: str = "robobo_hardware", speed: float = 1.0, seed: int = 0,
+    faults=None, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None,
+) -> tuple[tuple[str, int], FakeRobobo | None]:
+    """The (host, robot id) of ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO``), and for
+    ``sim:`` the fake Robobo started for it in ``stack`` (under ``profile`` at ``speed``, with
+    ``faults``, sending frames of ``frame_size`` at ``fov_deg``; None for a real robot).
+    ``frame_size`` with a real robot is an error: it sends its own."""
+    host, robot_id, scenario = parse_robot(robot)
+    if host != "sim":
+        if frame_size is not None:
+            raise ValueError("frame_size is the size of a fake robot's frames (sim:SCENARIO); a real robot sends its own")
+        return (host, robot_id), None
+    robot_id = free_robot_id()
+    fake = stack.enter_context(FakeRobobo(scenario, profile, robot_id=robot_id, speed=speed, seed=seed, faults=faults or Faults(),
+                                          frame_size=frame_size, fov_deg=fov_deg))  # fmt: skip
+    return ("127.0.0.1", robot_id), fake
+
+
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
@@ -216,25 +236,14 @@ def deploy(
     size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
     simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
     A robot that cannot be reached raises :class:`RobotLinkError`."""
-    host, robot_id, scenario = parse_robot(robot)
-    if frame_size is not None and host != "sim":
-        raise ValueError("frame_size is the size of a fake robot's frames (sim:SCENARIO); a real robot sends its own")
     with contextlib.ExitStack() as stack:
-        fake = None
-        if host == "sim":
-            from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
-
-            robot_id = free_robot_id()
-            fake = stack.enter_context(FakeRobobo(scenario, profile, robot_id=robot_id, speed=speed, seed=seed,
-                                                  faults=faults or Faults(), frame_size=frame_size,
-                                                  fov_deg=camera_fov))  # fmt: skip
-            host = "127.0.0.1"
+        address, fake = robot_address(stack, robot, profile, speed, seed, faults, frame_size, camera_fov)
         response = fake.world.scenario.ir.response if fake else "hardware"
         controller = TableController(table, response=response, seed=seed, epsilon=epsilon, camera_fov=camera_fov)
         limits = limits or Limits(clock=speed if fake else 1.0)
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
-        link = RealRobobo(host, robot_id, camera=controller.needs_camera).connect()
+        link = RealRobobo(*address, camera=controller.needs_camera).connect()
         stack.callback(link.close)
         run = Deployment(controller, link, log_dir / "deploy.csv" if log_dir else None, limits)
         outcome = "finished"
