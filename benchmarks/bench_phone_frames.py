@@ -4,10 +4,13 @@ A table learns its blob states (seen or not, left, centre or right, near or far)
 simulated camera's frames: 64 x 48 at a 60 degree horizontal field of view by default. A
 Robobo's phone sends 480 x 640 portrait frames, at a field of view nobody documents (60 or 80
 degrees in public models). This script renders views of the foraging arena with food in the
-simulated frame, and the same views through a portrait phone camera at each ``--fovs`` value,
-and prints how often the blob state differs from the simulated frame's: for the phone frame as
-it comes, matched to the camera (:func:`~marl_robobo.sim.camera.match_camera`) as though the
-phone saw 60 degrees, and matched with its true field of view; then what matching costs.
+simulated frame, and the same views through a portrait phone camera at each ``--fovs`` value
+(a true pinhole, :class:`~marl_robobo.sim.camera.PhoneCamera`, looking down as the simulated
+camera does: 10 degrees in the foraging arena), and prints how often the blob state differs
+from the simulated frame's: for the phone frame as it comes, matched to the camera
+(:func:`~marl_robobo.sim.camera.match_camera`) as though the phone saw 60 degrees, matched with
+its true field of view but cut and scaled only (the phone's keystone left in), and matched;
+then what matching costs.
 A second table adds pixel noise (each ``--noise`` std per simulated pixel; by default
 ``robobo_hardware``'s 3, and 10 and 25 for noisier phones) to the simulated frame and, scaled
 as the fake robot scales it (that many times stronger as a simulated pixel spans phone pixels
@@ -21,6 +24,7 @@ Run: ``python benchmarks/bench_phone_frames.py``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import cv2
@@ -28,7 +32,7 @@ import numpy as np
 from bench_jpeg import blob_state, views
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import match_camera
+from marl_robobo.sim.camera import PhoneCamera, match_camera
 from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.tasks.perception import BlobStates
 
@@ -53,9 +57,10 @@ def main() -> None:
     if min(args.fovs) < spec.fov_deg:
         parser.error(f"--fovs: a phone narrower than the simulated camera's {spec.fov_deg:g} degrees cannot show its view")
     width, height = args.size
-    phones = {fov: world.camera.resized(width, height, fov) for fov in args.fovs}
+    phones = {fov: PhoneCamera(world.camera, width, height, fov) for fov in args.fovs}
     detector, states = BlobDetector((colour,)), BlobStates()
-    ways = ("as it comes", f"matched as {spec.fov_deg:g} deg", "matched")
+    level = dataclasses.replace(spec, tilt_deg=0.0)  # matching that leaves the phone's keystone in
+    ways = ("as it comes", f"matched as {spec.fov_deg:g} deg", "keystone kept", "matched")
     differ = {(fov, way): 0 for fov in phones for way in ways}
     cost = {fov: 0.0 for fov in phones}
     noise_rng = np.random.default_rng(args.seed + 1)
@@ -77,7 +82,7 @@ def main() -> None:
             start = time.perf_counter()
             matched = match_camera(frame, spec, fov)
             cost[fov] += time.perf_counter() - start
-            for way, shown in zip(ways, (frame, match_camera(frame, spec), matched)):
+            for way, shown in zip(ways, (frame, match_camera(frame, spec), match_camera(frame, level, fov), matched)):
                 differ[fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
             for std in args.noise:
                 noisy = phone_noise[std, fov].add(frame)
@@ -89,7 +94,8 @@ def main() -> None:
         if seen == args.views:
             break
     print(f"{seen} views of the foraging arena with food in the simulated {spec.width} x {spec.height} frame at "
-          f"{spec.fov_deg:g} deg (seed {args.seed}), flat-shaded; phone frames {width} x {height}")  # fmt: skip
+          f"{spec.fov_deg:g} deg, looking down {spec.tilt_deg:g} deg (seed {args.seed}), flat-shaded; "
+          f"phone frames {width} x {height}, true pinhole")  # fmt: skip
     print(f"{'phone fov':>9}  " + "  ".join(f"{'state differs, ' + way:>34}" for way in ways) + f"  {'matching, us':>12}")
     for fov in phones:
         print(f"{fov:>9g}  " + "  ".join(f"{differ[fov, way] / seen:>34.1%}" for way in ways) + f"  {1e6 * cost[fov] / seen:>12.0f}")

@@ -494,6 +494,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     motors before exiting.
     """
     from marl_robobo.learning import QTable, QTableMismatch
+    from marl_robobo.robot.controller import TableController
     from marl_robobo.robot.deploy import deploy as run
     from marl_robobo.robot.real import RobotLinkError
     from marl_robobo.sim.camera import CameraMismatch
@@ -508,6 +509,12 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
         epsilon = _evaluation_epsilon(table_or_run)
         if epsilon:
             click.echo(f"note: dithering at --epsilon {epsilon:g}, as this run's protocol evaluates its table (--epsilon 0: greedy)")
+    try:
+        seer = TableController(table)
+    except (QTableMismatch, ValueError) as err:
+        raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
+    if seer.needs_camera and seer.camera.tilt_deg:
+        click.echo(f"note: the table's camera looks {seer.camera.tilt_deg:g} degrees down; tilt the phone as much")
     with tqdm(total=steps, desc="deploy", unit="step") as bar:
 
         def display(deployment, row):

@@ -253,7 +253,8 @@ def deploy(
             outcome = "interrupted"
         except (StaleData, RobotLinkError):
             outcome = "stopped"
-        summary = {"outcome": outcome, "epsilon": epsilon, "camera_fov_deg": camera_fov or controller.camera.fov_deg, **run.summary}
+        summary = {"outcome": outcome, "epsilon": epsilon, "camera_fov_deg": camera_fov or controller.camera.fov_deg,
+                   "camera_tilt_deg": controller.camera.tilt_deg, **run.summary}  # fmt: skip
         if fake is not None:
             # The stop is on its way; after a dropped link none can come, and the last timed move ends.
             fake.wait_for(lambda: (fake.commands and fake.commands[-1][1:3] == (0, 0)) or (fake.dropped_at is not None and fake.at_rest))

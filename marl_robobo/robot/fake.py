@@ -9,8 +9,10 @@ profile (``robobo_hardware`` by default) drives it, on a real-time clock or ``sp
 faster. The profile's timing and reporting fields (latency, jitter, blocking moves, IR band and
 status period, frame delay, JPEG) are left out there: the server's own clock, the link and the
 protocol provide them. With ``frame_size`` or ``fov_deg`` the frames are the phone's own shape
-(a Robobo's are 480 x 640 portrait) and field of view, rendered by the same camera model with
-the profile's colours, tilt, blur and pixel noise, each scaled to the frame: the noise, given
+(a Robobo's are 480 x 640 portrait) and field of view, a true pinhole's as a phone's are
+(:class:`~marl_robobo.sim.camera.PhoneCamera`: a phone that looks down shows the floor
+narrower than the simulated camera does), with the profile's colours, tilt, blur and pixel
+noise, each scaled to the frame: the noise, given
 per simulated pixel, is that many times stronger per phone pixel as a simulated pixel spans
 phone pixels across, so that it averages down to the profile's over a simulated pixel's area.
 
@@ -27,6 +29,7 @@ import asyncio
 import dataclasses
 import json
 import math
+import random
 import socket
 import threading
 import time
@@ -37,6 +40,7 @@ import numpy as np
 
 from marl_robobo.robot import wire
 from marl_robobo.sim import World, load_scenario
+from marl_robobo.sim.camera import PhoneCamera
 from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.sim.scenario import Scenario
 
@@ -72,10 +76,14 @@ def free_port_pair(host: str = "127.0.0.1") -> int:
     raise OSError("no two consecutive free ports found")
 
 
-def free_robot_id(host: str = "127.0.0.1", first: int = 1) -> int:
+def free_robot_id(host: str = "127.0.0.1", first: int | None = None) -> int:
     """A robot id whose two ports (40404 + 10 k and the next) are free: clients that compute
-    the port from the id, as robobopy does, can then reach a fake robot."""
-    for robot_id in range(first, 2500):
+    the port from the id, as robobopy does, can then reach a fake robot. The search starts at
+    ``first`` (None: an id drawn from the operating system's randomness, so that processes
+    starting fake robots at once seldom pick the same) and wraps round ids 1 to 2499."""
+    ids = range(1, 2500)
+    start = random.SystemRandom().randrange(len(ids)) if first is None else ids.index(first)
+    for robot_id in (ids[(start + k) % len(ids)] for k in range(len(ids))):
         if _pair_free(host, wire.control_port(robot_id)):
             return robot_id
     raise OSError("no free robot id found")
@@ -277,7 +285,7 @@ class FakeRobobo:
         width, height = frame_size or (spec.width, spec.height)
         if width < 1 or height < 1:
             raise ValueError(f"a frame size is two positive numbers of pixels (width, height), got {frame_size!r}")
-        phone = self.world.camera.resized(width, height, fov_deg)
+        phone = PhoneCamera(self.world.camera, width, height, fov_deg)  # a true pinhole, as a phone is
         camera = self.world.reality.camera
         phone.recolour(camera.adjust_colours if camera.changes_colours else None)
         scale = phone.focal / self.world.camera.focal  # phone pixels across a simulated one

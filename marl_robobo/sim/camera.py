@@ -3,11 +3,19 @@
 :func:`match_camera` brings a phone's own frame (on a Robobo 480 x 640 portrait, its field of
 view another than the simulated one's) to the simulated camera's size and field of view, so
 that blob positions and sizes keep the meaning a table learned them with.
+
+The simulated camera casts one ray per column and draws what it meets as a vertical span (a
+raycaster), so vertical lines stay vertical when it looks down. A phone is a true pinhole: when
+it looks down, what is below its axis lies deeper along the axis and shows narrower, and
+vertical lines converge (keystone). Rows agree exactly; across a row the phone shows a
+horizontal offset :func:`keystone` times narrower. :class:`PhoneCamera` renders a phone's true
+pinhole frames from the simulated camera's model, and :func:`match_camera` undoes it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import cv2
@@ -58,6 +66,50 @@ class Camera:
         return frames
 
 
+def keystone(rows: np.ndarray, height: int, focal: float, tilt: float) -> np.ndarray:
+    """For each row (px from the top, at pixel centres ``+ 0.5``) of a ``height`` px frame of
+    ``focal`` px looking down by ``tilt`` (rad): how many times wider the simulated camera shows
+    a horizontal offset than a true pinhole camera does. A point at forward distance ``Y`` lies
+    at depth ``Y cos(a) / cos(a - tilt)`` along a tilted pinhole's axis, ``a`` the angle of its
+    row above the axis; the simulated camera divides by ``Y``. 1 everywhere when level."""
+    above = np.arctan((height / 2.0 - np.asarray(rows, dtype=float)) / focal)
+    return np.cos(above) / np.cos(above - tilt)
+
+
+class PhoneCamera:
+    """A phone's own camera on the simulated camera's mount, looking down as it does: a true
+    pinhole of ``width`` x ``height`` px at a horizontal field of view ``fov_deg`` (None: the
+    camera's). It renders the simulated camera's model wide enough for every row and moves
+    each row's pixels :func:`keystone` times nearer the centre; level, it is the simulated
+    camera resized (:meth:`Camera.resized`), frame for frame."""
+
+    def __init__(self, camera: Camera, width: int, height: int, fov_deg: float | None = None):
+        self._level = camera.resized(width, height, fov_deg)
+        self.spec, self.focal = self._level.spec, self._level.focal
+        tilt, width, height = self.spec.tilt, self.spec.width, self.spec.height
+        self._maps = None
+        self._model = self._level
+        if tilt:
+            scale = keystone(np.arange(height) + 0.5, height, self.focal, tilt)
+            wide = 2 * math.ceil(width / 2 * float(scale.max())) + 2  # px: the model's width that every row needs
+            self._model = camera.resized(wide, height, math.degrees(2 * math.atan(wide / 2 / self.focal)))
+            columns = np.arange(width) + 0.5 - width / 2
+            map_x = wide / 2 + columns[None, :] * scale[:, None] - 0.5  # OpenCV's maps count from pixel centres
+            map_y = np.repeat(np.arange(height, dtype=np.float32)[:, None], width, axis=1)
+            self._maps = map_x.astype(np.float32), map_y
+
+    def recolour(self, adjust=None) -> None:
+        """As :meth:`Camera.recolour`."""
+        self._model.recolour(adjust)
+
+    def render(self, poses: np.ndarray, scene: Scene) -> np.ndarray:
+        """(N, H, W, 3) uint8 BGR frames, one per pose."""
+        frames = self._model.render(poses, scene)
+        if self._maps is None:
+            return frames
+        return np.stack([cv2.remap(frame, *self._maps, cv2.INTER_LINEAR) for frame in frames])
+
+
 class CameraMismatch(ValueError):
     """A phone's frames cannot show what the simulated camera showed."""
 
@@ -98,19 +150,23 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     """A phone's BGR frame, of any size and orientation with horizontal field of view
     ``fov_deg`` (None: the spec's), as the camera ``spec`` would have seen it.
 
-    Both are pinhole cameras on the same axis, so the spec's view is the frame's centre: the
-    part that spans the spec's horizontal field of view, as high as the spec's aspect makes
-    it, averaged down to the spec's size (``INTER_AREA``, as a sensor's pixels gather light: a
-    real frame's texture and noise then average out rather than alias; sampling the centre of
-    each pixel, as the renderer does, matches a quiet flat render a little closer and lets a
-    noisy frame's noise through, ``benchmarks/bench_phone_frames.py``; ``interpolation``
-    takes another of OpenCV's).
+    Both look along the same axis, so the spec's view is the frame's centre: the part that
+    spans the spec's horizontal field of view, as high as the spec's aspect makes it, averaged
+    down to the spec's size (``INTER_AREA``, as a sensor's pixels gather light: a real frame's
+    texture and noise then average out rather than alias; sampling the centre of each pixel,
+    as the renderer does, matches a quiet flat render a little closer and lets a noisy frame's
+    noise through, ``benchmarks/bench_phone_frames.py``; ``interpolation`` takes another of
+    OpenCV's). For a spec that looks down (its ``tilt_deg``, which the phone is taken to be
+    tilted by too) each row is also widened by :func:`keystone`, undoing the phone's true
+    pinhole (:class:`PhoneCamera`): the frame is sampled on a grid as fine as the phone's
+    pixels and averaged down, or sampled once per pixel for another ``interpolation``; where
+    the phone's view just covers the spec's, its edge pixels fill a top corner's few columns.
     Without this, a 480 x 640 portrait frame of a 60 degree camera would show a blob at 0.56
     times the share of the frame it fills in the simulated 64 x 48 one, and more of the floor.
-    A frame that already has the spec's size and field of view is returned as it is. A phone
-    that sees less than the spec, in width or height, is an error: the table was trained on
-    more than the robot can see (train with a camera no wider than the phone's):
-    :class:`CameraMismatch`."""
+    A frame that already has the spec's size and field of view is taken for the simulated
+    camera's own and returned as it is. A phone that sees less than the spec, in width or
+    height, is an error: the table was trained on more than the robot can see (train with a
+    camera no wider than the phone's): :class:`CameraMismatch`."""
     frame = np.asarray(frame)
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or 0 in frame.shape:
         raise ValueError(f"expected a BGR uint8 frame of shape (height, width, 3), got {frame.dtype} {frame.shape}")
@@ -118,4 +174,25 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
     if (width, height) == (spec.width, spec.height) and (fov_deg is None or fov_deg == spec.fov_deg):
         return frame
     x0, y0 = phone_view(width, height, spec, fov_deg)
-    return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=interpolation)
+    if not spec.tilt:
+        return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=interpolation)
+    averaged = interpolation == cv2.INTER_AREA
+    map_x, map_y, fine = _unkeystone_maps(width, height, spec, spec.fov_deg if fov_deg is None else fov_deg, averaged)
+    sampled = cv2.remap(frame, map_x, map_y, cv2.INTER_LINEAR if averaged else interpolation, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.resize(sampled, (spec.width, spec.height), interpolation=cv2.INTER_AREA) if fine > 1 else sampled
+
+
+@functools.lru_cache(maxsize=8)
+def _unkeystone_maps(width: int, height: int, spec: CameraSpec, fov_deg: float, averaged: bool):
+    """OpenCV maps from the spec's pixels (``fine`` x ``fine`` samples each when ``averaged``)
+    to a ``width`` x ``height`` phone frame's, and ``fine``."""
+    focal = (spec.width / 2.0) / math.tan(spec.fov / 2.0)
+    phone_focal = (width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
+    scale = phone_focal / focal  # phone px per spec px
+    fine = min(8, max(1, math.ceil(scale))) if averaged else 1
+    xs = (np.arange(spec.width * fine) + 0.5) / fine - spec.width / 2.0  # spec px from the centre
+    ys = (np.arange(spec.height * fine) + 0.5) / fine
+    narrower = keystone(ys, spec.height, focal, spec.tilt)
+    map_x = width / 2.0 + xs[None, :] * scale / narrower[:, None] - 0.5
+    map_y = np.repeat((height / 2.0 + (ys - spec.height / 2.0) * scale - 0.5)[:, None], xs.size, axis=1)
+    return map_x.astype(np.float32), map_y.astype(np.float32), fine

@@ -289,6 +289,7 @@ def test_deploy_on_a_fake_phones_frames_runs_from_the_command_line(tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "log" / "summary.json").read_text())
     assert summary["outcome"] == "finished" and summary["steps"] == 40 and summary["camera_fov_deg"] == 80.0
+    assert summary["camera_tilt_deg"] == 10.0 and "the table's camera looks 10 degrees down; tilt the phone as much" in result.output
     with open(tmp_path / "log" / "deploy.csv") as f:
         assert any(row["state"].startswith("target_") for row in csv.DictReader(f))  # the food was seen
 

@@ -1,10 +1,15 @@
 """The phone camera: real rendered frames, read by the OpenCV blob detector."""
 
+import dataclasses
+import math
+
+import cv2
 import numpy as np
 import pytest
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import CameraMismatch, match_camera
+from marl_robobo.sim.camera import CameraMismatch, PhoneCamera, match_camera
+from marl_robobo.sim.vision import DEFAULT_THRESHOLDS, colour_mask
 from marl_robobo.tasks.perception import BlobStates
 
 GREEN = BlobDetector(("green",))
@@ -94,7 +99,37 @@ PHONE = (480, 640)  # a Robobo's frames: portrait
 
 
 def phone_camera(world: World, fov_deg: float):
-    return world.camera.resized(*PHONE, fov_deg)
+    return PhoneCamera(world.camera, *PHONE, fov_deg)
+
+
+def test_a_phone_that_looks_down_draws_a_card_as_a_true_pinhole_camera_does():
+    """camera_target's card (its face 0.35 m ahead of the lens, 0.10 m wide and 0.24 m high)
+    seen by a phone looking down by 20 degrees: its edges where OpenCV's projectPoints puts
+    them, converging towards the floor, which lies deeper along the phone's axis; the
+    simulated camera keeps them vertical."""
+    scenario = load_scenario("camera_target")
+    world = World(dataclasses.replace(scenario, camera=dataclasses.replace(scenario.camera, tilt_deg=20.0)), seed=0)
+    world.reset()
+    phone = PhoneCamera(world.camera, *PHONE, 70.0)
+    frame = phone.render(world.poses, world.scene)[0]
+    mask = colour_mask(cv2.cvtColor(frame, cv2.COLOR_BGR2HSV), DEFAULT_THRESHOLDS["blue"])
+    width, height = PHONE
+    k = np.array([[phone.focal, 0, width / 2], [0, phone.focal, height / 2], [0, 0, 1]])
+    # The card's corners in the camera's frame before it tilts: x right, y down, z ahead.
+    corners = np.array([[x, 0.12 - z, 0.35] for z in (0.24, 0.0) for x in (-0.05, 0.05)])
+    (top_left, top_right, bottom_left, bottom_right) = cv2.projectPoints(corners, np.array([math.radians(20.0), 0, 0]),
+                                                                         np.zeros(3), k, None)[0].reshape(-1, 2)  # fmt: skip
+    for row in range(int(top_left[1]) + 5, int(bottom_left[1]) - 5, 20):
+        along = (row + 0.5 - top_left[1]) / (bottom_left[1] - top_left[1])
+        left = top_left[0] + along * (bottom_left[0] - top_left[0])
+        right = top_right[0] + along * (bottom_right[0] - top_right[0])
+        columns = np.flatnonzero(mask[row])
+        assert columns[0] == pytest.approx(left, abs=1.0) and columns[-1] + 1 == pytest.approx(right, abs=1.0)
+    assert top_right[0] - top_left[0] > bottom_right[0] - bottom_left[0] + 20  # the keystone: the floor lies deeper
+    level = world.camera.resized(*PHONE, 70.0).render(world.poses, world.scene)[0]
+    columns = [np.flatnonzero(colour_mask(cv2.cvtColor(level, cv2.COLOR_BGR2HSV), DEFAULT_THRESHOLDS["blue"])[row])
+               for row in (int(top_left[1]) + 5, int(bottom_left[1]) - 5)]  # fmt: skip
+    assert columns[0][0] == columns[1][0] and columns[0][-1] == columns[1][-1]
 
 
 def test_a_phone_frame_matched_to_the_camera_shows_the_blob_where_and_as_large_as_the_simulated_one(make_scenario):
