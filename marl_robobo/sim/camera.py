@@ -67,8 +67,9 @@ class Camera:
 
 
 def keystone(rows: np.ndarray, height: int, focal: float, tilt: float) -> np.ndarray:
-    """For each row (px from the top, at pixel centres ``+ 0.5``) of a ``height`` px frame of
-    ``focal`` px looking down by ``tilt`` (rad): how many times wider the simulated camera shows
+    """For each row of ``rows`` (px from the frame's top edge: row ``j``'s pixel centres lie at
+    ``j + 0.5``) of a ``height`` px frame of ``focal`` px looking down by ``tilt`` (rad): how
+    many times wider the simulated camera shows
     a horizontal offset than a true pinhole camera does. A point at forward distance ``Y`` lies
     at depth ``Y cos(a) / cos(a - tilt)`` along a tilted pinhole's axis, ``a`` the angle of its
     row above the axis; the simulated camera divides by ``Y``. 1 everywhere when level."""
@@ -84,11 +85,10 @@ class PhoneCamera:
     camera resized (:meth:`Camera.resized`), frame for frame."""
 
     def __init__(self, camera: Camera, width: int, height: int, fov_deg: float | None = None):
-        self._level = camera.resized(width, height, fov_deg)
-        self.spec, self.focal = self._level.spec, self._level.focal
+        self._model = camera.resized(width, height, fov_deg)  # what a level phone sees
+        self.spec, self.focal = self._model.spec, self._model.focal
         tilt, width, height = self.spec.tilt, self.spec.width, self.spec.height
         self._maps = None
-        self._model = self._level
         if tilt:
             scale = keystone(np.arange(height) + 0.5, height, self.focal, tilt)
             wide = 2 * math.ceil(width / 2 * float(scale.max())) + 2  # px: the model's width that every row needs
