@@ -411,10 +411,12 @@ def _frame_size(ctx, param, value: str | None) -> tuple[int, int] | None:
     return int(width), int(height)
 
 
-def _check_robot(robot: str, **fake_only) -> None:
-    """A --robot that names a bad scenario, or a real robot with options only a fake one
-    takes (``fake_only``, by option name), is an error before anything starts."""
+def _check_robot(robot: str, profile: str, **fake_only) -> None:
+    """A --robot that names a bad scenario, a fake robot's bad --profile, or a real robot with
+    options only a fake one takes (``fake_only``, by option name), is an error before anything
+    starts."""
     from marl_robobo.robot.deploy import parse_robot
+    from marl_robobo.sim.reality import load_reality
 
     try:
         _, _, scenario = parse_robot(robot)
@@ -422,6 +424,11 @@ def _check_robot(robot: str, **fake_only) -> None:
             load_scenario(scenario)
     except (KeyError, FileNotFoundError, ValueError) as err:
         raise click.BadParameter(message_of(err), param_hint="--robot") from None
+    if scenario:
+        try:
+            load_reality(profile)
+        except (KeyError, FileNotFoundError, ValueError) as err:
+            raise click.BadParameter(message_of(err), param_hint="--profile") from None
     given = [f"--{name.replace('_', '-')}" for name, value in fake_only.items() if value]
     if given and not scenario:
         raise click.BadParameter(f"a real robot sends its own frames: {' and '.join(given)} {'is' if len(given) == 1 else 'are'} "
@@ -499,7 +506,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     from marl_robobo.robot.real import RobotLinkError
     from marl_robobo.sim.camera import CameraMismatch
 
-    _check_robot(robot, frame_size=frame_size)
+    _check_robot(robot, profile, frame_size=frame_size)
     path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
     try:
         table = QTable.load(path)
@@ -564,10 +571,10 @@ def measure_fov(robot, card_width, distance, colour, frames, out, profile, seed,
     the frames. `--robot sim:camera_target --frame-size 480x640 --fov 80 --colour blue
     --width 0.1 --distance 0.35` measures a fake robot's.
     """
-    from marl_robobo.robot.calibrate import TargetNotMeasurable, measure_robot_fov
+    from marl_robobo.robot.calibrate import TargetNotMeasurable, measure_robot_fov, where
     from marl_robobo.robot.real import RobotLinkError
 
-    _check_robot(robot, frame_size=frame_size, fov=fov)
+    _check_robot(robot, profile, frame_size=frame_size, fov=fov)
     try:
         measured = measure_robot_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, fov)
     except TargetNotMeasurable as err:
@@ -576,11 +583,9 @@ def measure_fov(robot, card_width, distance, colour, frames, out, profile, seed,
         raise click.BadParameter(str(err), param_hint="--width/--distance") from None
     except RobotLinkError as err:
         raise click.ClickException(str(err)) from None
-    right, below = measured.offset
     click.echo(f"horizontal field of view: {measured.fov_deg:.1f} degrees ({measured.frames} frames of "
                f"{measured.frame_size[0]} x {measured.frame_size[1]}: {measured.low_deg:.1f} to {measured.high_deg:.1f}); "
-               f"the card {measured.width_px:.1f} px wide, its centre {abs(right):.1%} {'right of' if right >= 0 else 'left of'} "
-               f"and {abs(below):.1%} {'below' if below >= 0 else 'above'} the frame's centre")  # fmt: skip
+               f"the card {measured.width_px:.1f} px wide, its centre {where(*measured.offset)}")  # fmt: skip
     click.echo(f"deploy with --camera-fov {measured.fov_deg:.1f}")
     click.echo(f"wrote {out / 'fov.json'}, {out / 'fov.png'}")
 

@@ -78,13 +78,13 @@ class CardView:
 
 def card_view(frame: np.ndarray, colour: str) -> CardView:
     """The card of ``colour`` in a BGR frame (the largest blob of that colour) and the width of
-    its centre line. The edges are read on two bands of rows, a quarter of the card's height
-    from its top and from its bottom, each a quarter of its height: a camera that looks down or up shows the card as a
-    trapezoid whose width changes linearly down the frame, and the card's centre lies on the
-    row where that width is the harmonic mean of the top's and the bottom's (where the
-    trapezoid's diagonals cross). A card cut by the frame's edge, narrower than
-    ``MIN_WIDTH_PX`` or with its centre more than ``MAX_OFFSET`` off the frame's centre is a
-    :class:`TargetNotMeasurable` that says what to change."""
+    its centre line. The edges are read on two bands of rows, each a quarter of the card's
+    height, centred a quarter of it from its top and from its bottom. A camera that looks down
+    or up shows the card as a trapezoid whose edges run straight down the frame, and the
+    card's centre lies on the row where its width is the harmonic mean of the top's and the
+    bottom's (where the trapezoid's diagonals cross). A card cut by the frame's edge, narrower
+    than ``MIN_WIDTH_PX`` or with its centre more than ``MAX_OFFSET`` off the frame's centre is
+    a :class:`TargetNotMeasurable` that says what to change."""
     threshold = _threshold(colour)
     height, width = frame.shape[:2]
     hsv = cv2.cvtColor(frame, cv2.COLOR_RGB2HSV if threshold.reflected else cv2.COLOR_BGR2HSV)
@@ -110,11 +110,15 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
         bands.append(((rows[0] + rows[1] + 1) / 2, *edges))
     (v1, left1, right1), (v2, left2, right2) = bands
 
-    def at(v):  # the card's left and right edges on row v, fitted through the two bands
+    def at(v):  # the card's left and right edges on row v, on the lines through the two bands'
         t = (v - v1) / (v2 - v1) if v2 != v1 else 0.0
         return left1 + t * (left2 - left1), right1 + t * (right2 - right1)
 
-    top, bottom = (lambda e: e[1] - e[0])(at(y)), (lambda e: e[1] - e[0])(at(y + h))
+    def width_at(v):
+        left, right = at(v)
+        return right - left
+
+    top, bottom = width_at(y), width_at(y + h)  # at the blob's top and bottom edges
     if min(top, bottom) < MIN_WIDTH_PX:
         raise TargetNotMeasurable(f"the {colour} card is {min(top, bottom):.3g} px wide, under {MIN_WIDTH_PX}: "
                                   "bring it nearer, or use a wider one")  # fmt: skip
@@ -124,9 +128,8 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
     offset_x, offset_y = cx / width - 0.5, centre_row / height - 0.5
     if max(abs(offset_x), abs(offset_y)) > MAX_OFFSET:
         raise TargetNotMeasurable(
-            f"the {colour} card's centre is {_side(offset_x, 'right of', 'left of')} and {_side(offset_y, 'below', 'above')} "
-            f"the frame's centre (shares of its width and height); bring it within {MAX_OFFSET:.0%} "
-            "(turn the robot, or move the card)"
+            f"the {colour} card's centre is {where(offset_x, offset_y)} (shares of its width and height); "
+            f"bring it within {MAX_OFFSET:.0%} (turn the robot, or move the card)"
         )
     return CardView(right - left, (left, right), cx, centre_row, blob.bbox)
 
@@ -163,8 +166,11 @@ def _row_edges(colours: np.ndarray, mask: np.ndarray, x: int, w: int, margin: in
     return edges[0], edges[1]
 
 
-def _side(share: float, positive: str, negative: str) -> str:
-    return f"{abs(share):.0%} {positive if share >= 0 else negative}"
+def where(offset_x: float, offset_y: float) -> str:
+    """Words for a point ``offset_x`` of the frame's width right of its centre and ``offset_y``
+    of its height below it."""
+    return (f"{abs(offset_x):.1%} {'right of' if offset_x >= 0 else 'left of'} and "
+            f"{abs(offset_y):.1%} {'below' if offset_y >= 0 else 'above'} the frame's centre")  # fmt: skip
 
 
 def fov_of(frame_size: tuple[int, int], view: CardView, card_width: float, distance: float) -> float:

@@ -80,7 +80,7 @@ def test_frames_that_cannot_be_measured_say_what_to_change():
     with pytest.raises(TargetNotMeasurable, match="no green card"):
         card_view(frame, "green")
     off_centre, _ = pinhole_frame(60.0, lateral=0.08)
-    with pytest.raises(TargetNotMeasurable, match="20% right of and 0% below the frame's centre"):
+    with pytest.raises(TargetNotMeasurable, match=r"(19\.9|20\.0)% right of and 0\.0% below the frame's centre"):
         card_view(off_centre, "blue")
     too_near, _ = pinhole_frame(60.0, width=0.3, height=0.6, distance=0.1)
     with pytest.raises(TargetNotMeasurable, match="runs off the frame's edge"):
