@@ -32,7 +32,7 @@ import numpy as np
 
 from marl_robobo.robot.deploy import robot_address
 from marl_robobo.robot.real import RealRobobo, RobotLinkError
-from marl_robobo.sim.vision import DEFAULT_THRESHOLDS, colour_mask, largest_blob
+from marl_robobo.sim.vision import BlobDetector, largest_blob
 
 MAX_OFFSET = 0.10  # share of the frame's width or height the card's centre may be off the frame's centre
 MIN_WIDTH_PX = 20  # a narrower card is measured to worse than 5 %
@@ -85,11 +85,10 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
     bottom's (where the trapezoid's diagonals cross). A card cut by the frame's edge, narrower
     than ``MIN_WIDTH_PX`` or with its centre more than ``MAX_OFFSET`` off the frame's centre is
     a :class:`TargetNotMeasurable` that says what to change."""
-    threshold = _threshold(colour)
+    detector = BlobDetector((colour,))
     height, width = frame.shape[:2]
-    hsv = cv2.cvtColor(frame, cv2.COLOR_RGB2HSV if threshold.reflected else cv2.COLOR_BGR2HSV)
-    mask = colour_mask(hsv, threshold)
-    blob = largest_blob(mask, colour, max(threshold.min_area, MIN_AREA_PX))
+    mask = detector.masks(frame)[colour]
+    blob = largest_blob(mask, colour, max(detector.thresholds[0].min_area, MIN_AREA_PX))
     if blob is None:
         raise TargetNotMeasurable(f"no {colour} card in the {width} x {height} frame: is it in view, and lit?")
     x, y, w, h = blob.bbox
@@ -188,14 +187,8 @@ def fov_of(frame_size: tuple[int, int], view: CardView, card_width: float, dista
     return math.degrees(2 * math.atan(width / (2 * math.sqrt(spread * spread - r2))))
 
 
-def _threshold(colour: str):
-    if colour not in DEFAULT_THRESHOLDS:
-        raise KeyError(f"no HSV threshold for colour {colour!r}; known: {', '.join(sorted(DEFAULT_THRESHOLDS))}")
-    return DEFAULT_THRESHOLDS[colour]
-
-
 def _check_inputs(colour: str, card_width: float, distance: float) -> None:
-    _threshold(colour)
+    BlobDetector((colour,))  # a colour without thresholds is a KeyError that lists those with
     if not (card_width > 0 and distance > 0 and math.isfinite(card_width) and math.isfinite(distance)):
         raise ValueError(f"the card's width and its distance are positive lengths in metres, got {card_width!r} and {distance!r}")
     if distance <= card_width / 2:

@@ -32,7 +32,7 @@ class Camera:
 
     def __init__(self, spec: CameraSpec, floor_colour):
         self.spec = spec
-        self.focal = (spec.width / 2.0) / math.tan(spec.fov / 2.0)  # px
+        self.focal = spec.focal  # px
         # Column centres, left to right; angles are positive to the robot's left.
         self.column_angles = np.arctan(((spec.width / 2.0) - (np.arange(spec.width) + 0.5)) / self.focal)
         self.floor_colour = floor_colour
@@ -186,9 +186,8 @@ def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = No
 def _unkeystone_maps(width: int, height: int, spec: CameraSpec, fov_deg: float, averaged: bool):
     """OpenCV maps from the spec's pixels (``fine`` x ``fine`` samples each when ``averaged``)
     to a ``width`` x ``height`` phone frame's, and ``fine``."""
-    focal = (spec.width / 2.0) / math.tan(spec.fov / 2.0)
-    phone_focal = (width / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
-    scale = phone_focal / focal  # phone px per spec px
+    focal = spec.focal
+    scale = dataclasses.replace(spec, width=width, height=height, fov_deg=fov_deg).focal / focal  # phone px per spec px
     fine = min(8, max(1, math.ceil(scale))) if averaged else 1
     xs = (np.arange(spec.width * fine) + 0.5) / fine - spec.width / 2.0  # spec px from the centre
     ys = (np.arange(spec.height * fine) + 0.5) / fine

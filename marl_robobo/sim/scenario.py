@@ -188,6 +188,11 @@ class CameraSpec:
         return math.radians(self.fov_deg)
 
     @property
+    def focal(self) -> float:
+        """The focal length in pixels: half the width over the tangent of half the field of view."""
+        return (self.width / 2.0) / math.tan(self.fov / 2.0)
+
+    @property
     def tilt(self) -> float:
         return math.radians(self.tilt_deg)
 

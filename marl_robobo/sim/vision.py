@@ -104,11 +104,15 @@ class BlobDetector:
         self._reflected = any(t.reflected for t in self.thresholds)
 
     def detect(self, frame_bgr: np.ndarray) -> dict[str, Blob | None]:
+        return {t.name: largest_blob(mask, t.name, t.min_area) for t, mask in zip(self.thresholds, self._masks(frame_bgr))}
+
+    def masks(self, frame_bgr: np.ndarray) -> dict[str, np.ndarray]:
+        """Each colour's mask of a BGR frame: 255 where a pixel lies in its HSV ranges."""
+        return {t.name: mask for t, mask in zip(self.thresholds, self._masks(frame_bgr))}
+
+    def _masks(self, frame_bgr: np.ndarray) -> list[np.ndarray]:
         if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3 or frame_bgr.dtype != np.uint8:
             raise ValueError(f"expected a BGR uint8 image of shape (H, W, 3), got {frame_bgr.dtype} {frame_bgr.shape}")
         hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV) if self._plain else None
         reflected = cv2.cvtColor(frame_bgr, cv2.COLOR_RGB2HSV) if self._reflected else None
-        return {
-            t.name: largest_blob(colour_mask(reflected if t.reflected else hsv, t), t.name, t.min_area)
-            for t in self.thresholds
-        }
+        return [colour_mask(reflected if t.reflected else hsv, t) for t in self.thresholds]

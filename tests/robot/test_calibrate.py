@@ -14,7 +14,7 @@ from marl_robobo.cli import main
 from marl_robobo.robot.calibrate import TargetNotMeasurable, card_view, measure_fov, measure_robot_fov, robot_frames
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError
-from marl_robobo.sim.vision import DEFAULT_THRESHOLDS, colour_mask, largest_blob
+from marl_robobo.sim.vision import BlobDetector, largest_blob
 
 BLUE, GREY, WHITE = (200, 70, 40), (120, 120, 120), (235, 235, 235)  # BGR
 
@@ -70,7 +70,7 @@ def test_a_blurred_edge_is_read_where_it_is_and_not_where_the_colour_threshold_p
     view = card_view(blurred, "blue")
     assert view.width_px == pytest.approx(sharp.width_px, abs=0.3)
     # The thresholded blob of the blurred frame is another width: what the halfway points avoid.
-    blob = largest_blob(colour_mask(cv2.cvtColor(blurred, cv2.COLOR_BGR2HSV), DEFAULT_THRESHOLDS["blue"]), "blue")
+    blob = largest_blob(BlobDetector(("blue",)).masks(blurred)["blue"], "blue")
     assert abs(blob.bbox[2] - sharp.width_px) > 2
     assert measure_fov([blurred], "blue", 0.10, distance).fov_deg == pytest.approx(80.0, abs=0.3)
 
@@ -91,7 +91,7 @@ def test_frames_that_cannot_be_measured_say_what_to_change():
     speck, _ = pinhole_frame(60.0, size=(64, 48), distance=1.0)  # 4 px by 8: less than a card
     with pytest.raises(TargetNotMeasurable, match="no blue card"):
         card_view(speck, "blue")
-    with pytest.raises(KeyError, match="known: blue, green, red, yellow"):
+    with pytest.raises(KeyError, match=r"no HSV threshold for colour\(s\) \['purple'\]; known: \['blue', 'green', 'red', 'yellow'\]"):
         measure_fov([frame], "purple", 0.10, distance)
     with pytest.raises(ValueError, match="positive lengths"):
         measure_fov([frame], "blue", -0.10, distance)

@@ -9,7 +9,6 @@ import pytest
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.camera import CameraMismatch, PhoneCamera, match_camera
-from marl_robobo.sim.vision import DEFAULT_THRESHOLDS, colour_mask
 from marl_robobo.tasks.perception import BlobStates
 
 GREEN = BlobDetector(("green",))
@@ -112,7 +111,8 @@ def test_a_phone_that_looks_down_draws_a_card_as_a_true_pinhole_camera_does():
     world.reset()
     phone = PhoneCamera(world.camera, *PHONE, 70.0)
     frame = phone.render(world.poses, world.scene)[0]
-    mask = colour_mask(cv2.cvtColor(frame, cv2.COLOR_BGR2HSV), DEFAULT_THRESHOLDS["blue"])
+    blue = BlobDetector(("blue",))
+    mask = blue.masks(frame)["blue"]
     width, height = PHONE
     k = np.array([[phone.focal, 0, width / 2], [0, phone.focal, height / 2], [0, 0, 1]])
     # The card's corners in the camera's frame before it tilts: x right, y down, z ahead.
@@ -127,8 +127,7 @@ def test_a_phone_that_looks_down_draws_a_card_as_a_true_pinhole_camera_does():
         assert columns[0] == pytest.approx(left, abs=1.0) and columns[-1] + 1 == pytest.approx(right, abs=1.0)
     assert top_right[0] - top_left[0] > bottom_right[0] - bottom_left[0] + 20  # the keystone: the floor lies deeper
     level = world.camera.resized(*PHONE, 70.0).render(world.poses, world.scene)[0]
-    columns = [np.flatnonzero(colour_mask(cv2.cvtColor(level, cv2.COLOR_BGR2HSV), DEFAULT_THRESHOLDS["blue"])[row])
-               for row in (int(top_left[1]) + 5, int(bottom_left[1]) - 5)]  # fmt: skip
+    columns = [np.flatnonzero(blue.masks(level)["blue"][row]) for row in (int(top_left[1]) + 5, int(bottom_left[1]) - 5)]
     assert columns[0][0] == columns[1][0] and columns[0][-1] == columns[1][-1]
 
 
