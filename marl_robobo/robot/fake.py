@@ -12,9 +12,9 @@ protocol provide them. With ``frame_size`` or ``fov_deg`` the frames are the pho
 (a Robobo's are 480 x 640 portrait) and field of view, a true pinhole's as a phone's are
 (:class:`~marl_robobo.sim.camera.PhoneCamera`: a phone that looks down shows the floor
 narrower than the simulated camera does), with the profile's colours, tilt, blur and pixel
-noise, each scaled to the frame: the noise, given
-per simulated pixel, is that many times stronger per phone pixel as a simulated pixel spans
-phone pixels across, so that it averages down to the profile's over a simulated pixel's area.
+noise, each scaled to the frame: the noise, given per simulated pixel, is that many times
+stronger per phone pixel as a simulated pixel spans phone pixels across, so that it averages
+down to the profile's over a simulated pixel's area.
 
 Faults can be injected: the link dropped after some seconds (the server then stops listening,
 as a robot gone from the network), IR statuses or frames stopped, every reply delayed.

@@ -42,8 +42,12 @@ class Camera:
         """The same camera, on the same mount and over the same floor, with frames of
         ``width`` x ``height`` px at a horizontal field of view ``fov_deg`` (None: this one's),
         as a phone's own are; in nominal colours (see :meth:`recolour`)."""
+        return Camera(self.resized_spec(width, height, fov_deg), self.floor_colour)
+
+    def resized_spec(self, width: int, height: int, fov_deg: float | None = None) -> CameraSpec:
+        """The spec of :meth:`resized`'s camera."""
         fov = self.spec.fov_deg if fov_deg is None else check_fov(fov_deg)
-        return Camera(dataclasses.replace(self.spec, width=int(width), height=int(height), fov_deg=fov), self.floor_colour)
+        return dataclasses.replace(self.spec, width=int(width), height=int(height), fov_deg=fov)
 
     def _background(self, floor, sky) -> np.ndarray:
         spec = self.spec
@@ -69,10 +73,10 @@ class Camera:
 def keystone(rows: np.ndarray, height: int, focal: float, tilt: float) -> np.ndarray:
     """For each row of ``rows`` (px from the frame's top edge: row ``j``'s pixel centres lie at
     ``j + 0.5``) of a ``height`` px frame of ``focal`` px looking down by ``tilt`` (rad): how
-    many times wider the simulated camera shows
-    a horizontal offset than a true pinhole camera does. A point at forward distance ``Y`` lies
-    at depth ``Y cos(a) / cos(a - tilt)`` along a tilted pinhole's axis, ``a`` the angle of its
-    row above the axis; the simulated camera divides by ``Y``. 1 everywhere when level."""
+    many times wider the simulated camera shows a horizontal offset than a true pinhole camera
+    does. A point at forward distance ``Y`` lies at depth ``Y cos(a) / cos(a - tilt)`` along a
+    tilted pinhole's axis, ``a`` the angle of its row above the axis; the simulated camera
+    divides by ``Y``. 1 everywhere when level."""
     above = np.arctan((height / 2.0 - np.asarray(rows, dtype=float)) / focal)
     return np.cos(above) / np.cos(above - tilt)
 
@@ -85,11 +89,13 @@ class PhoneCamera:
     camera resized (:meth:`Camera.resized`), frame for frame."""
 
     def __init__(self, camera: Camera, width: int, height: int, fov_deg: float | None = None):
-        self._model = camera.resized(width, height, fov_deg)  # what a level phone sees
-        self.spec, self.focal = self._model.spec, self._model.focal
+        self.spec = camera.resized_spec(width, height, fov_deg)
+        self.focal = self.spec.focal
         tilt, width, height = self.spec.tilt, self.spec.width, self.spec.height
         self._maps = None
-        if tilt:
+        if not tilt:
+            self._model = Camera(self.spec, camera.floor_colour)  # a level phone sees what the model does
+        else:
             scale = keystone(np.arange(height) + 0.5, height, self.focal, tilt)
             wide = 2 * math.ceil(width / 2 * float(scale.max())) + 2  # px: the model's width that every row needs
             self._model = camera.resized(wide, height, math.degrees(2 * math.atan(wide / 2 / self.focal)))
