@@ -352,12 +352,14 @@ def test_a_dropped_link_stops_the_wheels_with_a_clear_error_and_keeps_the_log(fa
 
 
 def test_the_drop_after_fault_closes_the_link_when_its_time_is_up(fake_factory):
-    fake = fake_factory(faults=Faults(drop_after=0.3))
+    # Past the half second in which connect() may still be mending robobopy's handshake race
+    # (wait_connected): a link dropped inside it never connects, and the test would see that.
+    fake = fake_factory(faults=Faults(drop_after=1.5))
     connecting = time.monotonic()
     robot = connect(fake)
     try:
         assert fake.wait_for(lambda: fake.dropped_at is not None, timeout=10.0)
-        assert fake.dropped_at >= connecting + 0.3
+        assert fake.dropped_at >= connecting + 1.5
         # Until the client sees the link gone: on a loaded machine its thread can take seconds.
         deadline = time.monotonic() + 10.0
         with pytest.raises(RobotLinkError):
