@@ -16,8 +16,12 @@ A second table adds pixel noise (each ``--noise`` std per simulated pixel; by de
 as the fake robot scales it (that many times stronger as a simulated pixel spans phone pixels
 across), to the phone's, and counts how often the state then differs from the clean simulated
 frame's: on the noisy simulated frame, and on the noisy phone frame matched by averaging
-(``INTER_AREA``, as ``match_camera`` does) or by sampling (``INTER_LINEAR``). The renderings
-are flat-shaded.
+(``INTER_AREA``, as ``match_camera`` does) or by sampling (``INTER_LINEAR``). A third table
+tilts the phone otherwise than the camera (each ``--tilt-offsets`` value, degrees further
+down: a phone set by eye, or robobo_hardware's 2) and counts how often the state differs when
+its frames are matched as though it looked as the camera does, and with its own tilt
+(``deploy --camera-tilt``, as ``measure-fov --height`` measures it). The renderings are
+flat-shaded.
 Run: ``python benchmarks/bench_phone_frames.py``.
 """
 
@@ -32,7 +36,7 @@ import numpy as np
 from bench_jpeg import blob_state, views
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import PhoneCamera, match_camera
+from marl_robobo.sim.camera import Camera, PhoneCamera, match_camera
 from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.tasks.perception import BlobStates
 
@@ -45,6 +49,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", type=float, nargs="+", default=[load_reality("robobo_hardware").camera.pixel_noise, 10.0, 25.0],
                         help="pixel noise stds per simulated pixel (0..255 scale)")  # fmt: skip
+    parser.add_argument("--tilt-offsets", type=float, nargs="+", default=[-10.0, -2.0, 2.0, 10.0],
+                        help="degrees the phone looks further down than the camera")  # fmt: skip
     args = parser.parse_args()
     if args.views < 1 or min(args.size) < 1:
         parser.error("--views and --size must be at least 1")
@@ -68,6 +74,10 @@ def main() -> None:
     phone_noise = {(std, fov): NoiseBank(std * phone.focal / world.camera.focal, noise_rng) for std in args.noise for fov, phone in phones.items()}
     noisy_ways = ("simulated", "phone, averaged", "phone, sampled")
     noisy_differ = {(std, fov, way): 0 for std in args.noise for fov in phones for way in noisy_ways}
+    tilted = {(offset, fov): PhoneCamera(Camera(dataclasses.replace(spec, tilt_deg=spec.tilt_deg + offset), world.camera.floor_colour),
+                                         width, height, fov) for offset in args.tilt_offsets for fov in args.fovs}  # fmt: skip
+    tilted_ways = ("matched as the camera's tilt", "matched with its own")
+    tilted_differ = {(offset, fov, way): 0 for offset, fov in tilted for way in tilted_ways}
     seen = 0
     for pose in views(world, 20 * args.views, np.random.default_rng(args.seed)):
         world.scene.place_robots(pose)
@@ -90,6 +100,11 @@ def main() -> None:
                 averaged, sampled = (match_camera(noisy, spec, fov, interpolation) for interpolation in (cv2.INTER_AREA, cv2.INTER_LINEAR))
                 for way, shown in zip(noisy_ways[1:], (averaged, sampled)):
                     noisy_differ[std, fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
+        for (offset, fov), phone in tilted.items():
+            frame = phone.render(pose, world.scene)[0]
+            for way, tilt in zip(tilted_ways, (None, spec.tilt_deg + offset)):
+                shown = match_camera(frame, spec, fov, tilt_deg=tilt)
+                tilted_differ[offset, fov, way] += blob_state(detector.detect(shown)[colour], states) != simulated
         seen += 1
         if seen == args.views:
             break
@@ -104,6 +119,10 @@ def main() -> None:
     for std in args.noise:
         for fov in phones:
             print(f"{std:>5g} {fov:>9g}  " + "  ".join(f"{noisy_differ[std, fov, way] / seen:>24.1%}" for way in noisy_ways))
+    print(f"a phone looking further down than the camera's {spec.tilt_deg:g} degrees, the state differs from the simulated frame's:")
+    print(f"{'further down':>12} {'phone fov':>9}  " + "  ".join(f"{way:>30}" for way in tilted_ways))
+    for offset, fov in tilted:
+        print(f"{offset:>12g} {fov:>9g}  " + "  ".join(f"{tilted_differ[offset, fov, way] / seen:>30.1%}" for way in tilted_ways))
 
 
 if __name__ == "__main__":

@@ -399,6 +399,7 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
 
 
 _FOV = click.FloatRange(0, 180, min_open=True, max_open=True)
+_TILT = click.FloatRange(-90, 90, min_open=True, max_open=True)
 
 
 def _frame_size(ctx, param, value: str | None) -> tuple[int, int] | None:
@@ -490,9 +491,11 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
               "Default: a run folder's protocol's evaluation epsilon, as transfer scores it (0, greedy, for a table file).")  # fmt: skip
 @click.option("--camera-fov", type=_FOV, help="The phone's horizontal field of view, degrees: its frames are cut and scaled "
               "to the simulated camera's view. Default: the simulated camera's.")  # fmt: skip
+@click.option("--camera-tilt", type=_TILT, help="How far the phone looks down, degrees (measure-fov --height measures it): "
+              "its frames are turned to the simulated camera's view. Default: as the simulated camera looks.")  # fmt: skip
 @click.option("--frame-size", callback=_frame_size, metavar="WxH",
               help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
-def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, frame_size):
+def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size):
     """Run a saved table's policy on a Robobo, with a live display and a log.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train` (obstacle avoidance
@@ -504,7 +507,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     from marl_robobo.robot.controller import TableController
     from marl_robobo.robot.deploy import deploy as run
     from marl_robobo.robot.real import RobotLinkError
-    from marl_robobo.sim.camera import CameraMismatch
+    from marl_robobo.sim.camera import CameraMismatch, TiltMismatch
 
     _check_robot(robot, profile, frame_size=frame_size)
     path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
@@ -520,8 +523,9 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
         seer = TableController(table)
     except (QTableMismatch, ValueError) as err:
         raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
-    if seer.needs_camera and seer.camera.tilt_deg:
-        click.echo(f"note: the table's camera looks {seer.camera.tilt_deg:g} degrees down; tilt the phone as much")
+    if seer.needs_camera and camera_tilt is None and seer.camera.tilt_deg:
+        click.echo(f"note: the table's camera looks {seer.camera.tilt_deg:g} degrees down; tilt the phone as much, "
+                   "or give its tilt with --camera-tilt (measure-fov --height measures it)")  # fmt: skip
     with tqdm(total=steps, desc="deploy", unit="step") as bar:
 
         def display(deployment, row):
@@ -531,9 +535,9 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
 
         try:
             summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon, camera_fov=camera_fov,
-                          frame_size=frame_size)  # fmt: skip
+                          frame_size=frame_size, camera_tilt=camera_tilt)  # fmt: skip
         except CameraMismatch as err:
-            raise click.BadParameter(str(err), param_hint="--camera-fov") from None
+            raise click.BadParameter(str(err), param_hint="--camera-tilt" if isinstance(err, TiltMismatch) else "--camera-fov") from None
         except (QTableMismatch, ValueError) as err:
             raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
         except (KeyError, FileNotFoundError) as err:
@@ -560,33 +564,43 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--frame-size", callback=_frame_size, metavar="WxH",
               help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
+@click.option("--height", "rise", type=float,
+              help="The card's centre above the lens, m (negative: below): the phone's tilt is measured too.")  # fmt: skip
 @click.option("--fov", type=_FOV, help="With sim:SCENARIO, the fake robot's frames' horizontal field of view, degrees.")
-def measure_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, fov):
-    """Measure the horizontal field of view of a Robobo's phone, for `deploy --camera-fov`.
+def measure_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, rise, fov):
+    """Measure the horizontal field of view of a Robobo's phone, for `deploy --camera-fov`,
+    and with --height its tilt, for `deploy --camera-tilt`.
 
     Stand a flat card of a plain colour square to the robot, its centre near the middle of
     the phone's frame, in front of a plain background; give its width and the straight
     distance from the lens to its centre. The robot does not move. The field of view comes
     from the card's width in pixels on its centre line (pinhole camera), as the median over
-    the frames. `--robot sim:camera_target --frame-size 480x640 --fov 80 --colour blue
-    --width 0.1 --distance 0.35` measures a fake robot's.
+    the frames; the tilt from where the card's centre shows. `--robot sim:camera_target
+    --frame-size 480x640 --fov 80 --colour blue --width 0.1 --distance 0.35 --height 0`
+    measures a fake robot's.
     """
     from marl_robobo.robot.calibrate import TargetNotMeasurable, measure_robot_fov, where
     from marl_robobo.robot.real import RobotLinkError
 
     _check_robot(robot, profile, frame_size=frame_size, fov=fov)
     try:
-        measured = measure_robot_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, fov)
+        measured = measure_robot_fov(robot, card_width, distance, colour, frames, out, profile, seed, frame_size, fov, rise)
     except TargetNotMeasurable as err:
         raise click.ClickException(f"{err} (what the phone saw: {out / 'fov.png'})") from None
     except ValueError as err:
-        raise click.BadParameter(str(err), param_hint="--width/--distance") from None
+        raise click.BadParameter(str(err), param_hint="--width/--distance/--height") from None
     except RobotLinkError as err:
         raise click.ClickException(str(err)) from None
     click.echo(f"horizontal field of view: {measured.fov_deg:.1f} degrees ({measured.frames} frames of "
                f"{measured.frame_size[0]} x {measured.frame_size[1]}: {measured.low_deg:.1f} to {measured.high_deg:.1f}); "
                f"the card {measured.width_px:.1f} px wide, its centre {where(*measured.offset)}")  # fmt: skip
-    click.echo(f"deploy with --camera-fov {measured.fov_deg:.1f}")
+    deploy_with = f"--camera-fov {measured.fov_deg:.1f}"
+    if measured.tilt_deg is not None:
+        sign, way = (1, "down") if measured.tilt_deg >= 0 else (-1, "up")
+        low, high = sorted(sign * t for t in (measured.tilt_low_deg, measured.tilt_high_deg))
+        click.echo(f"the phone looks {sign * measured.tilt_deg:.1f} degrees {way} (single frames {low:.1f} to {high:.1f})")
+        deploy_with += f" --camera-tilt {measured.tilt_deg:.1f}"
+    click.echo(f"deploy with {deploy_with}")
     click.echo(f"wrote {out / 'fov.json'}, {out / 'fov.png'}")
 
 

@@ -1,4 +1,4 @@
-"""The phone's horizontal field of view, measured from a target of known width at a known distance.
+"""The phone's horizontal field of view and its tilt, measured from a card of known width at a known distance.
 
 A Robobo's phone does not document its field of view, and ``deploy --camera-fov`` needs it to
 cut and scale the phone's frames to the simulated camera's view. Stand a flat card of a plain
@@ -16,6 +16,14 @@ the frame's centre to the card's, ``cos(theta) = f / sqrt(f^2 + r^2)``, so
 narrower than its top and bottom (see :func:`card_view`), between the points where the colour
 is halfway from the background to the card's (where a blurred edge truly is); the field of
 view is the median over several frames.
+
+Given too the height ``h`` of the card's centre above the lens (negative: below), the tilt
+follows: the card's centre lies at the elevation ``e = asin(h / D)``, and a camera looking
+down by ``t`` shows that direction ``u`` px right of and ``v`` px below its frame's centre
+where ``tan(e) = -(v cos t + f sin t) / sqrt((f cos t - v sin t)^2 + u^2)``; solved for ``t``
+(see :func:`tilt_of`). Both take the frame's centre for the lens's axis (the principal point),
+as the simulated camera has it; a phone whose axis lies ``k`` px off it measures ``k / f``
+radians off (about 0.14 degrees a pixel for a 480 x 640 frame at 60 degrees).
 """
 
 from __future__ import annotations
@@ -49,7 +57,8 @@ class TargetNotMeasurable(ValueError):
 @dataclass(frozen=True)
 class FovMeasurement:
     """The horizontal field of view (degrees) from ``frames`` frames: their median, and the
-    lowest and highest single frame's."""
+    lowest and highest single frame's; and the same of the tilt (degrees down), where the
+    card's height was given."""
 
     fov_deg: float
     low_deg: float
@@ -58,11 +67,15 @@ class FovMeasurement:
     width_px: float  # median width of the card's centre line
     offset: tuple[float, float]  # median card centre right of and below the frame's centre, shares of its width and height
     frame_size: tuple[int, int]  # width, height (px)
+    tilt_deg: float | None = None  # how far the camera looks down; negative: up
+    tilt_low_deg: float | None = None
+    tilt_high_deg: float | None = None
 
     def as_dict(self) -> dict:
         return {"fov_deg": self.fov_deg, "low_deg": self.low_deg, "high_deg": self.high_deg, "frames": self.frames,
                 "width_px": self.width_px, "offset_x": self.offset[0], "offset_y": self.offset[1],
-                "frame_width": self.frame_size[0], "frame_height": self.frame_size[1]}  # fmt: skip
+                "frame_width": self.frame_size[0], "frame_height": self.frame_size[1], "tilt_deg": self.tilt_deg,
+                "tilt_low_deg": self.tilt_low_deg, "tilt_high_deg": self.tilt_high_deg}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -82,9 +95,11 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
     height, centred a quarter of it from its top and from its bottom. A camera that looks down
     or up shows the card as a trapezoid whose edges run straight down the frame, and the
     card's centre lies on the row where its width is the harmonic mean of the top's and the
-    bottom's (where the trapezoid's diagonals cross). A card cut by the frame's edge, narrower
-    than ``MIN_WIDTH_PX`` or with its centre more than ``MAX_OFFSET`` off the frame's centre is
-    a :class:`TargetNotMeasurable` that says what to change."""
+    bottom's (where the trapezoid's diagonals cross); the top and bottom edges are read as the
+    sides are, down the middle of the card. A card cut by the frame's edge, narrower than
+    ``MIN_WIDTH_PX``, too near the frame's edges to read its own, or with its centre more than
+    ``MAX_OFFSET`` off the frame's centre is a :class:`TargetNotMeasurable` that says what to
+    change."""
     detector = BlobDetector((colour,))
     height, width = frame.shape[:2]
     mask = detector.masks(frame)[colour]
@@ -103,7 +118,7 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
         half = max(ROWS, h // 8)
         rows = max(y, row - half), min(y + h - 1, row + half)
         # The rows' mean colours: pixel noise averages out, and an edge stays where it is.
-        edges = _row_edges(frame[rows[0] : rows[1] + 1].mean(axis=0), mask[row], x, w, margin)
+        edges = _line_edges(frame[rows[0] : rows[1] + 1].mean(axis=0), mask[row], x, w, margin)
         if edges is None:
             raise TargetNotMeasurable(f"the {colour} card's edges cannot be read: stand it before a plain background")
         bands.append(((rows[0] + rows[1] + 1) / 2, *edges))
@@ -117,11 +132,18 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
         left, right = at(v)
         return right - left
 
-    top, bottom = width_at(y), width_at(y + h)  # at the blob's top and bottom edges
+    # The top and bottom edges, read on the mean of the middle quarter of the card's columns.
+    v_margin = min(margin, y // 2, (height - y - h) // 2)
+    middle = slice(x + 3 * w // 8, x + 5 * w // 8 + 1)
+    ends = _line_edges(frame[:, middle].mean(axis=1), mask[:, x + w // 2], y, h, v_margin) if v_margin >= 4 else None
+    if ends is None:
+        raise TargetNotMeasurable(f"the {colour} card's top and bottom cannot be read: stand it before a plain background, "
+                                  "clear of the frame's top and bottom")  # fmt: skip
+    top, bottom = width_at(ends[0]), width_at(ends[1])
     if min(top, bottom) < MIN_WIDTH_PX:
         raise TargetNotMeasurable(f"the {colour} card is {min(top, bottom):.3g} px wide, under {MIN_WIDTH_PX}: "
                                   "bring it nearer, or use a wider one")  # fmt: skip
-    centre_row = y + h * top / (top + bottom)
+    centre_row = ends[0] + (ends[1] - ends[0]) * top / (top + bottom)
     left, right = at(centre_row)
     cx = (left + right) / 2
     offset_x, offset_y = cx / width - 0.5, centre_row / height - 0.5
@@ -133,8 +155,9 @@ def card_view(frame: np.ndarray, colour: str) -> CardView:
     return CardView(right - left, (left, right), cx, centre_row, blob.bbox)
 
 
-def _row_edges(colours: np.ndarray, mask: np.ndarray, x: int, w: int, margin: int) -> tuple[float, float] | None:
-    """The card's left and right edges (px) on one row of BGR ``colours``: where the colour is
+def _line_edges(colours: np.ndarray, mask: np.ndarray, x: int, w: int, margin: int) -> tuple[float, float] | None:
+    """The card's two edges (px) on one row (or column) of BGR ``colours``, whose blob spans
+    ``w`` px from ``x`` with ``2 margin`` px of background beyond each end: where the colour is
     halfway from each side's background to the card's. A blurred edge is halfway at the card's
     true edge whatever the blur, where the colour threshold of ``mask`` would take it wider or
     narrower; on a sharp frame this is the thresholded width. None: no card here."""
@@ -172,10 +195,10 @@ def where(offset_x: float, offset_y: float) -> str:
             f"{abs(offset_y):.1%} {'below' if offset_y >= 0 else 'above'} the frame's centre")  # fmt: skip
 
 
-def fov_of(frame_size: tuple[int, int], view: CardView, card_width: float, distance: float) -> float:
-    """The horizontal field of view (degrees) of a frame of ``frame_size`` (width, height px)
-    that shows a card ``card_width`` m wide, its centre ``distance`` m from the lens, as
-    ``view`` (see the module's docstring)."""
+def focal_of(frame_size: tuple[int, int], view: CardView, card_width: float, distance: float) -> float:
+    """The focal length (px) of a frame of ``frame_size`` (width, height px) that shows a card
+    ``card_width`` m wide, its centre ``distance`` m from the lens, as ``view`` (see the
+    module's docstring)."""
     width, height = frame_size
     r2 = (view.cx - width / 2) ** 2 + (view.cy - height / 2) ** 2
     spread = view.width_px * distance / card_width
@@ -184,20 +207,39 @@ def fov_of(frame_size: tuple[int, int], view: CardView, card_width: float, dista
             f"a {card_width:g} m card {distance:g} m away cannot show {view.width_px:.1f} px wide this far from the centre: "
             "check the width and the distance"
         )
-    return math.degrees(2 * math.atan(width / (2 * math.sqrt(spread * spread - r2))))
+    return math.sqrt(spread * spread - r2)
 
 
-def _check_inputs(colour: str, card_width: float, distance: float) -> None:
+def tilt_of(frame_size: tuple[int, int], view: CardView, focal: float, rise: float, distance: float) -> float:
+    """How far (degrees; negative: up) a camera of ``focal`` px looks down, from a frame of
+    ``frame_size`` (width, height px) that shows the card's centre as ``view`` does, the centre
+    ``rise`` m above the lens (negative: below) and ``distance`` m from it, straight. With
+    ``s = t + atan2(v, f)`` the equation of the module's docstring is
+    ``tan(e) = -g sin(s) / sqrt(g^2 cos(s)^2 + u^2)``, ``g = sqrt(f^2 + v^2)``, whence
+    ``cos(s) = cos(e) sqrt(1 - (u tan(e) / g)^2)`` and ``s`` has the sign of ``-e``."""
+    u, v = view.cx - frame_size[0] / 2, view.cy - frame_size[1] / 2  # px right of and below the frame's centre
+    elevation = math.asin(rise / distance)
+    g = math.hypot(focal, v)
+    cos_s = math.cos(elevation) * math.sqrt(max(0.0, 1.0 - (u * math.tan(elevation) / g) ** 2))
+    s = -math.copysign(math.acos(min(1.0, cos_s)), elevation)
+    return math.degrees(s - math.atan2(v, focal))
+
+
+def _check_inputs(colour: str, card_width: float, distance: float, rise: float | None = None) -> None:
     BlobDetector((colour,))  # a colour without thresholds is a KeyError that lists those with
     if not (card_width > 0 and distance > 0 and math.isfinite(card_width) and math.isfinite(distance)):
         raise ValueError(f"the card's width and its distance are positive lengths in metres, got {card_width!r} and {distance!r}")
     if distance <= card_width / 2:
         raise ValueError(f"a card {card_width:g} m wide {distance:g} m from the lens fills more than 90 degrees: stand it further away")
+    if rise is not None and not (math.isfinite(rise) and abs(rise) < distance):
+        raise ValueError(f"the card's centre cannot lie {rise!r} m above the lens and {distance:g} m from it: "
+                         "give its height, under the distance")  # fmt: skip
 
 
-def measure_fov(frames, colour: str, card_width: float, distance: float) -> FovMeasurement:
-    """The field of view measured on every frame of ``frames`` (BGR, one size) showing the card."""
-    _check_inputs(colour, card_width, distance)
+def measure_fov(frames, colour: str, card_width: float, distance: float, rise: float | None = None) -> FovMeasurement:
+    """The field of view measured on every frame of ``frames`` (BGR, one size) showing the
+    card; and the tilt where the card's centre is ``rise`` m above the lens (negative: below)."""
+    _check_inputs(colour, card_width, distance, rise)
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("no frames to measure")
@@ -205,11 +247,14 @@ def measure_fov(frames, colour: str, card_width: float, distance: float) -> FovM
     if any((f.shape[1], f.shape[0]) != size for f in frames):
         raise ValueError("the frames differ in size")
     views = [card_view(frame, colour) for frame in frames]
-    fovs = [fov_of(size, view, card_width, distance) for view in views]
+    focals = [focal_of(size, view, card_width, distance) for view in views]
+    fovs = [math.degrees(2 * math.atan(size[0] / (2 * focal))) for focal in focals]
     offsets = [(v.cx / size[0] - 0.5, v.cy / size[1] - 0.5) for v in views]
+    tilts = [tilt_of(size, view, focal, rise, distance) for view, focal in zip(views, focals)] if rise is not None else None
     return FovMeasurement(
         float(np.median(fovs)), min(fovs), max(fovs), len(frames), float(np.median([v.width_px for v in views])),
         tuple(float(v) for v in np.median(offsets, axis=0)), size,
+        *((float(np.median(tilts)), min(tilts), max(tilts)) if tilts else ()),
     )  # fmt: skip
 
 
@@ -246,15 +291,17 @@ def annotate(frame: np.ndarray, view: CardView) -> np.ndarray:
 def measure_robot_fov(
     robot: str, card_width: float, distance: float, colour: str = "green", frames: int = 10, out: Path | None = None,
     profile: str = "robobo_hardware", seed: int = 0, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None,
+    rise: float | None = None,
 ) -> FovMeasurement:  # fmt: skip
     """Measure the field of view of ``robot``'s phone (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO``
     for a fake Robobo under ``profile`` sending frames of ``frame_size`` at ``fov_deg``) on
     ``frames`` frames of a ``colour`` card ``card_width`` m wide, its centre ``distance`` m from
-    the lens. The robot does not move. Writes ``fov.json`` (the measurement and its inputs)
-    and ``fov.png`` (the last frame, with the card's box and its centre line) into ``out``."""
+    the lens; and its tilt, where the card's centre is ``rise`` m above the lens (negative:
+    below). The robot does not move. Writes ``fov.json`` (the measurement and its inputs) and
+    ``fov.png`` (the last frame, with the card's box and its centre line) into ``out``."""
     if frames < 1:
         raise ValueError(f"frames must be at least 1, got {frames}")
-    _check_inputs(colour, card_width, distance)  # before the robot is reached
+    _check_inputs(colour, card_width, distance, rise)  # before the robot is reached
     with contextlib.ExitStack() as stack:
         address, _ = robot_address(stack, robot, profile, seed=seed, frame_size=frame_size, fov_deg=fov_deg)
         link = RealRobobo(*address, camera=True).connect()
@@ -268,8 +315,8 @@ def measure_robot_fov(
         except TargetNotMeasurable:
             picture = taken[-1]  # what the phone saw: it shows what went wrong
         cv2.imwrite(str(out / "fov.png"), picture)
-    measured = measure_fov(taken, colour, card_width, distance)
+    measured = measure_fov(taken, colour, card_width, distance, rise)
     if out is not None:
-        inputs = {"robot": robot, "colour": colour, "card_width_m": card_width, "distance_m": distance}
+        inputs = {"robot": robot, "colour": colour, "card_width_m": card_width, "distance_m": distance, "height_m": rise}
         (out / "fov.json").write_text(json.dumps({**inputs, **measured.as_dict()}, indent=1) + "\n")
     return measured

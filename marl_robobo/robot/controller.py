@@ -2,8 +2,8 @@
 
 Readings and frame become a state through the environment's own perception code (the task's
 ``state``: IR groups, thresholds and priority, blob detection and its settings) with the
-options the table was trained with, the frame first brought to the simulated camera's size
-and field of view (:func:`~marl_robobo.sim.camera.match_camera`); the state's greedy action
+options the table was trained with, the frame first brought to the simulated camera's size,
+field of view and tilt (:func:`~marl_robobo.sim.camera.match_camera`); the state's greedy action
 becomes wheel commands through the same :func:`~marl_robobo.tasks.actions.wheel_commands` the
 environment steps with. The simulator, the fake robot and a real Robobo all run this code.
 """
@@ -17,7 +17,7 @@ import numpy as np
 
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
-from marl_robobo.sim.camera import match_camera, phone_view
+from marl_robobo.sim.camera import check_tilt, match_camera, phone_view
 from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 from marl_robobo.tasks.single import remember_action
@@ -40,12 +40,13 @@ class TableController:
     a profile's): thresholds keep their trained distances on it. With ``epsilon``, a uniformly
     random action instead at that share of the steps (drawn from ``seed``'s generator; one the
     task's action mask allows, where the table was trained with one). ``camera_fov`` is the
-    phone's horizontal field of view in degrees (None: the simulated camera's): a frame of
-    another size or field of view is cut and scaled to what the simulated camera saw.
+    phone's horizontal field of view in degrees (None: the simulated camera's) and
+    ``camera_tilt`` how far it looks down, in degrees (None: as the simulated camera does): a
+    frame of another size, field of view or tilt is brought to what the simulated camera saw.
     """
 
     def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0,
-                 camera_fov: float | None = None):  # fmt: skip
+                 camera_fov: float | None = None, camera_tilt: float | None = None):  # fmt: skip
         if table.task not in _ENVS:
             raise ValueError(f"deploy runs the single-robot tasks {sorted(_ENVS)}; this table is for {table.task!r}")
         reality = dataclasses.replace(load_reality("nominal"), ir=dataclasses.replace(RealityProfile().ir, response=response))
@@ -53,6 +54,7 @@ class TableController:
         table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
         self.table, self.task, self.detector = table, env.task, env.detector
         self.camera, self.camera_fov = env.world.camera.spec, camera_fov
+        self.camera_tilt = None if camera_tilt is None else check_tilt(camera_tilt)
         phone_view(self.camera.width, self.camera.height, self.camera, camera_fov)  # a phone too narrow: an error before the robot moves
         self.rng, self.epsilon = np.random.default_rng(seed), check_epsilon(epsilon)
         self.allowed = allowed_actions(env.task.action_mask)
@@ -66,7 +68,8 @@ class TableController:
         """The state, action and wheel commands for eight readings (IR_NAMES order) and a frame."""
         blob = None
         if self.detector is not None and frame is not None:
-            blob = self.detector.detect(match_camera(frame, self.camera, self.camera_fov))[self.task.colour]
+            seen = match_camera(frame, self.camera, self.camera_fov, tilt_deg=self.camera_tilt)
+            blob = self.detector.detect(seen)[self.task.colour]
         state = self.task.state(np.asarray(readings, dtype=float), blob, self.memory)
         allowed = self.allowed[state] if self.allowed is not None else None
         action = self.task.actions[epsilon_greedy_action(self.table.values[state], self.epsilon, self.rng, allowed)]

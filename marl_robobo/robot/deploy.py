@@ -223,7 +223,7 @@ def robot_address(
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
-    camera_fov: float | None = None, frame_size: tuple[int, int] | None = None,
+    camera_fov: float | None = None, frame_size: tuple[int, int] | None = None, camera_tilt: float | None = None,
 ) -> dict:  # fmt: skip
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
@@ -232,14 +232,16 @@ def deploy(
     ``summary.json`` into ``log_dir``. The readings are taken to follow the hardware IR curve,
     or the fake robot's. With ``epsilon``, a uniformly random action instead of the greedy one
     at that share of the steps. ``camera_fov`` is the phone's horizontal field of view in
-    degrees (None: the simulated camera's); its frames are brought to the simulated camera's
-    size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
+    degrees (None: the simulated camera's) and ``camera_tilt`` how far it looks down, in
+    degrees (None: as the simulated camera does); its frames are brought to the simulated
+    camera's size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
     simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
     A robot that cannot be reached raises :class:`RobotLinkError`."""
     with contextlib.ExitStack() as stack:
         address, fake = robot_address(stack, robot, profile, speed, seed, faults, frame_size, camera_fov)
         response = fake.world.scenario.ir.response if fake else "hardware"
-        controller = TableController(table, response=response, seed=seed, epsilon=epsilon, camera_fov=camera_fov)
+        controller = TableController(table, response=response, seed=seed, epsilon=epsilon, camera_fov=camera_fov,
+                                     camera_tilt=camera_tilt)  # fmt: skip
         limits = limits or Limits(clock=speed if fake else 1.0)
         if log_dir:
             log_dir.mkdir(parents=True, exist_ok=True)
@@ -254,7 +256,8 @@ def deploy(
         except (StaleData, RobotLinkError):
             outcome = "stopped"
         summary = {"outcome": outcome, "epsilon": epsilon, "camera_fov_deg": camera_fov or controller.camera.fov_deg,
-                   "camera_tilt_deg": controller.camera.tilt_deg, **run.summary}  # fmt: skip
+                   "camera_tilt_deg": controller.camera.tilt_deg if camera_tilt is None else camera_tilt,
+                   "table_camera_tilt_deg": controller.camera.tilt_deg, **run.summary}  # fmt: skip
         if fake is not None:
             # The stop is on its way; after a dropped link none can come, and the last timed move ends.
             fake.wait_for(lambda: (fake.commands and fake.commands[-1][1:3] == (0, 0)) or (fake.dropped_at is not None and fake.at_rest))

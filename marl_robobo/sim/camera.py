@@ -1,8 +1,9 @@
 """The phone's forward pinhole camera: real first-person BGR frames of the world.
 
 :func:`match_camera` brings a phone's own frame (on a Robobo 480 x 640 portrait, its field of
-view another than the simulated one's) to the simulated camera's size and field of view, so
-that blob positions and sizes keep the meaning a table learned them with.
+view another than the simulated one's, its tilt perhaps too) to the simulated camera's size,
+field of view and tilt, so that blob positions and sizes keep the meaning a table learned them
+with.
 
 The simulated camera casts one ray per column and draws what it meets as a vertical span (a
 raycaster), so vertical lines stay vertical when it looks down. A phone is a true pinhole: when
@@ -120,6 +121,10 @@ class CameraMismatch(ValueError):
     """A phone's frames cannot show what the simulated camera showed."""
 
 
+class TiltMismatch(CameraMismatch):
+    """A phone's tilt is not a tilt, or keeps part of what the simulated camera showed out of its frames."""
+
+
 def check_fov(fov_deg: float) -> float:
     """A camera's horizontal field of view (degrees), which lies between 0 and 180."""
     if not 0 < fov_deg < 180:
@@ -152,52 +157,91 @@ def phone_view(width: int, height: int, spec: CameraSpec, fov_deg: float | None 
     return max(0, round((width - crop_w) / 2)), max(0, round((height - crop_h) / 2))
 
 
-def match_camera(frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = None, interpolation: int = cv2.INTER_AREA) -> np.ndarray:
+def match_camera(
+    frame: np.ndarray, spec: CameraSpec, fov_deg: float | None = None, interpolation: int = cv2.INTER_AREA,
+    tilt_deg: float | None = None,
+) -> np.ndarray:  # fmt: skip
     """A phone's BGR frame, of any size and orientation with horizontal field of view
-    ``fov_deg`` (None: the spec's), as the camera ``spec`` would have seen it.
+    ``fov_deg`` (None: the spec's), looking down by ``tilt_deg`` (None: the spec's
+    ``tilt_deg``; negative: up), as the camera ``spec`` would have seen it.
 
-    Both look along the same axis, so the spec's view is the frame's centre: the part that
-    spans the spec's horizontal field of view, as high as the spec's aspect makes it, averaged
-    down to the spec's size (``INTER_AREA``, as a sensor's pixels gather light: a real frame's
-    texture and noise then average out rather than alias; sampling the centre of each pixel,
-    as the renderer does, matches a quiet flat render a little closer and lets a noisy frame's
-    noise through, ``benchmarks/bench_phone_frames.py``; ``interpolation`` takes another of
-    OpenCV's). For a spec that looks down (its ``tilt_deg``, which the phone is taken to be
-    tilted by too) each row is also widened by :func:`keystone`, undoing the phone's true
-    pinhole (:class:`PhoneCamera`): the frame is sampled on a grid as fine as the phone's
-    pixels and averaged down, or sampled once per pixel for another ``interpolation``; where
-    the phone's view just covers the spec's, its edge pixels fill a top corner's few columns.
-    Without this, a 480 x 640 portrait frame of a 60 degree camera would show a blob at 0.56
-    times the share of the frame it fills in the simulated 64 x 48 one, and more of the floor.
-    A frame that already has the spec's size and field of view is taken for the simulated
+    Both sit on the same mount, so a level spec's view, seen by a level phone, is the frame's
+    centre: the part that spans the spec's horizontal field of view, as high as the
+    spec's aspect makes it, averaged down to the spec's size (``INTER_AREA``, as a sensor's
+    pixels gather light: a real frame's texture and noise then average out rather than alias;
+    sampling the centre of each pixel, as the renderer does, matches a quiet flat render a
+    little closer and lets a noisy frame's noise through, ``benchmarks/bench_phone_frames.py``;
+    ``interpolation`` takes another of OpenCV's). For a spec that looks down, or a phone tilted
+    otherwise than the spec, each of the spec's pixels is looked up where the phone, a true
+    pinhole, sees its direction: each row is widened by :func:`keystone`, undoing the phone's
+    pinhole (:class:`PhoneCamera`), and a phone tilted otherwise sees the spec's rows higher
+    or lower in its frame. The frame is sampled on a grid as fine as the phone's pixels and
+    averaged down, or sampled once per pixel for another ``interpolation``; where the phone's
+    view just covers the spec's, its edge pixels fill a top corner's few columns. Without
+    this, a 480 x 640 portrait frame of a 60 degree camera would show a blob at 0.56 times the
+    share of the frame it fills in the simulated 64 x 48 one, and more of the floor. A frame
+    that already has the spec's size, field of view and tilt is taken for the simulated
     camera's own and returned as it is. A phone that sees less than the spec, in width or
-    height, is an error: the table was trained on more than the robot can see (train with a
-    camera no wider than the phone's): :class:`CameraMismatch`."""
+    height (with its tilt), is an error: the table was trained on more than the robot can see
+    (train with a camera no wider than the phone's, or tilt the phone as the table's camera
+    looks): :class:`CameraMismatch` (:class:`TiltMismatch` for the tilt)."""
     frame = np.asarray(frame)
     if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or 0 in frame.shape:
         raise ValueError(f"expected a BGR uint8 frame of shape (height, width, 3), got {frame.dtype} {frame.shape}")
     height, width = frame.shape[:2]
-    if (width, height) == (spec.width, spec.height) and (fov_deg is None or fov_deg == spec.fov_deg):
+    fov = spec.fov_deg if fov_deg is None else fov_deg
+    tilt = spec.tilt_deg if tilt_deg is None else check_tilt(tilt_deg)
+    if (width, height, fov, tilt) == (spec.width, spec.height, spec.fov_deg, spec.tilt_deg):
         return frame
-    x0, y0 = phone_view(width, height, spec, fov_deg)
-    if not spec.tilt:
+    x0, y0 = phone_view(width, height, spec, fov)
+    if not spec.tilt and tilt == spec.tilt_deg:
         return cv2.resize(frame[y0 : height - y0, x0 : width - x0], (spec.width, spec.height), interpolation=interpolation)
     averaged = interpolation == cv2.INTER_AREA
-    map_x, map_y, fine = _unkeystone_maps(width, height, spec, spec.fov_deg if fov_deg is None else fov_deg, averaged)
+    map_x, map_y, fine = _phone_maps(width, height, spec, fov, averaged, tilt)
     sampled = cv2.remap(frame, map_x, map_y, cv2.INTER_LINEAR if averaged else interpolation, borderMode=cv2.BORDER_REPLICATE)
     return cv2.resize(sampled, (spec.width, spec.height), interpolation=cv2.INTER_AREA) if fine > 1 else sampled
 
 
+def check_tilt(tilt_deg: float) -> float:
+    """A camera's tilt (degrees down; negative: up), which lies between -90 and 90."""
+    if not -90 < tilt_deg < 90:
+        raise TiltMismatch(f"a camera's tilt is between -90 and 90 degrees down, got {tilt_deg!r}")
+    return float(tilt_deg)
+
+
 @functools.lru_cache(maxsize=8)
-def _unkeystone_maps(width: int, height: int, spec: CameraSpec, fov_deg: float, averaged: bool):
+def _phone_maps(width: int, height: int, spec: CameraSpec, fov_deg: float, averaged: bool, tilt_deg: float):
     """OpenCV maps from the spec's pixels (``fine`` x ``fine`` samples each when ``averaged``)
-    to a ``width`` x ``height`` phone frame's, and ``fine``."""
+    to a ``width`` x ``height`` phone frame's, the phone looking down by ``tilt_deg``, and
+    ``fine``. The spec's pixel ``(x, y)`` px right of and above its centre sees, a forward
+    distance ``Y`` ahead, the point ``x Y / f`` to the side and ``Y tan(atan(y / f) - tilt)``
+    above the lens (the raycaster's columns and rows); the phone, a pinhole, shows it at ``F``
+    times its offsets over its depth along the phone's axis. A phone whose tilt leaves the
+    spec's rows outside its frame is a :class:`TiltMismatch`."""
     focal = spec.focal
-    scale = dataclasses.replace(spec, width=width, height=height, fov_deg=fov_deg).focal / focal  # phone px per spec px
-    fine = min(8, max(1, math.ceil(scale))) if averaged else 1
-    xs = (np.arange(spec.width * fine) + 0.5) / fine - spec.width / 2.0  # spec px from the centre
-    ys = (np.arange(spec.height * fine) + 0.5) / fine
-    narrower = keystone(ys, spec.height, focal, spec.tilt)
-    map_x = width / 2.0 + xs[None, :] * scale / narrower[:, None] - 0.5
-    map_y = np.repeat((height / 2.0 + (ys - spec.height / 2.0) * scale - 0.5)[:, None], xs.size, axis=1)
+    phone_focal = dataclasses.replace(spec, width=width, height=height, fov_deg=fov_deg).focal
+    fine = min(8, max(1, math.ceil(phone_focal / focal))) if averaged else 1
+    xs = (np.arange(spec.width * fine) + 0.5) / fine - spec.width / 2.0  # spec px right of the centre
+    ys = spec.height / 2.0 - (np.arange(spec.height * fine) + 0.5) / fine  # and above it
+    rise = np.tan(np.arctan(ys / focal) - spec.tilt)[:, None]  # height over forward distance of each row's points
+    tilt = math.radians(tilt_deg)
+    depth = math.cos(tilt) - rise * math.sin(tilt)  # along the phone's axis, over the forward distance
+    if depth.min() <= 0:
+        raise TiltMismatch(f"a phone looking {tilt_deg:g} degrees down sees nothing of what the table's camera, looking "
+                           f"{spec.tilt_deg:g} degrees down, saw at its top or bottom")  # fmt: skip
+    map_x = width / 2.0 + phone_focal * (xs[None, :] / focal) / depth - 0.5
+    map_y = np.broadcast_to(height / 2.0 - phone_focal * (math.sin(tilt) + rise * math.cos(tilt)) / depth - 0.5, map_x.shape)
+    if tilt_deg != spec.tilt_deg:
+        _check_rows(map_y, height, spec, tilt_deg)
     return map_x.astype(np.float32), map_y.astype(np.float32), fine
+
+
+def _check_rows(map_y: np.ndarray, height: int, spec: CameraSpec, tilt_deg: float) -> None:
+    """The spec's rows lie within the phone's frame, or the phone's tilt is a :class:`TiltMismatch`."""
+    above, below = -0.5 - float(map_y.min()), float(map_y.max()) - (height - 0.5)  # phone px past its top and bottom
+    if max(above, below) > 1.0:
+        side, missing = ("top", above) if above > below else ("bottom", below)
+        raise TiltMismatch(
+            f"a phone looking {tilt_deg:g} degrees down misses the {side} {missing:.0f} px of what the table's camera, "
+            f"looking {spec.tilt_deg:g} degrees down, saw in a {height} px high frame: tilt it nearer {spec.tilt_deg:g} degrees"
+        )

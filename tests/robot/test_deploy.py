@@ -292,6 +292,15 @@ def test_deploy_on_a_fake_phones_frames_runs_from_the_command_line(tmp_path):
     assert summary["camera_tilt_deg"] == 10.0 and "the table's camera looks 10 degrees down; tilt the phone as much" in result.output
     with open(tmp_path / "log" / "deploy.csv") as f:
         assert any(row["state"].startswith("target_") for row in csv.DictReader(f))  # the food was seen
+    # The fake's phone looks down by robobo_hardware's 2 degrees more than the table's camera: given, it is turned back.
+    result = CliRunner().invoke(main, [*command, "--camera-tilt", "12"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "log" / "summary.json").read_text())
+    assert summary["camera_tilt_deg"] == 12.0 and summary["table_camera_tilt_deg"] == 10.0 and "tilt the phone" not in result.output
+    # A landscape phone at the camera's 60 degrees sees no more than its view: a level one misses the floor.
+    landscape = [*command[:5], "640x480", "--camera-fov", "60", *command[8:], "--camera-tilt", "0"]
+    result = CliRunner().invoke(main, landscape)
+    assert result.exit_code == 2 and "--camera-tilt" in result.output and "misses the bottom" in result.output, result.output
 
 
 def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from marl_robobo.sim import BlobDetector, World, load_scenario
-from marl_robobo.sim.camera import CameraMismatch, PhoneCamera, match_camera
+from marl_robobo.sim.camera import Camera, CameraMismatch, PhoneCamera, TiltMismatch, match_camera
 from marl_robobo.tasks.perception import BlobStates
 
 GREEN = BlobDetector(("green",))
@@ -174,6 +174,44 @@ def test_matched_phone_frames_give_the_simulated_blob_states_and_raw_ones_do_not
     share = {key: n / views for key, n in agree.items()}
     assert min(share[fov, "matched"] for fov in phones) >= 0.95, share
     assert share[80.0, "raw"] < share[80.0, "matched"] - 0.1, share
+
+
+@pytest.mark.parametrize("phone_tilt", [0.0, 20.0])
+def test_a_phone_tilted_otherwise_than_the_camera_is_turned_to_the_cameras_view(phone_tilt):
+    """Random drives through the foraging arena, whose camera looks 10 degrees down, seen by a
+    phone that looks down by another tilt (a true pinhole, 480 x 640 at 80 degrees): matched
+    with its own tilt, the frame is the simulated one but for a pixel's blur at edges; taken
+    for a phone tilted as the camera, its view lies 10 degrees too high or too low."""
+    world = World(load_scenario("foraging"), seed=1)
+    spec = world.camera.spec
+    phone = PhoneCamera(Camera(dataclasses.replace(spec, tilt_deg=phone_tilt), world.camera.floor_colour), *PHONE, 80.0)
+    rng = np.random.default_rng(0)
+    own, as_camera = [], []
+    for episode in range(2):
+        world.reset(seed=episode)
+        for _ in range(40):
+            world.set_wheels(0, *rng.integers(-100, 101, 2))
+            world.step()
+            simulated, frame = world.camera_frame(0).astype(float), phone.render(world.poses, world.scene)[0]
+            own.append(np.abs(match_camera(frame, spec, 80.0, tilt_deg=phone_tilt) - simulated).mean())
+            as_camera.append(np.abs(match_camera(frame, spec, 80.0) - simulated).mean())
+    assert np.mean(own) < 1.5 and max(own) < 4.0, (np.mean(own), max(own))
+    assert np.mean(as_camera) > 10 * np.mean(own), (np.mean(as_camera), np.mean(own))
+
+
+def test_a_phone_tilted_so_that_it_misses_the_cameras_view_is_refused():
+    spec = load_scenario("foraging").camera  # 64 x 48 at 60 degrees, looking 10 degrees down
+    landscape = np.zeros((480, 640, 3), np.uint8)  # at 60 degrees, no higher a view than the camera's
+    match_camera(landscape, spec, 60.0, tilt_deg=10.0)
+    with pytest.raises(TiltMismatch, match="a phone looking 0 degrees down misses the bottom 125 px of what the table's "
+                                           "camera, looking 10 degrees down, saw in a 480 px high frame"):  # fmt: skip
+        match_camera(landscape, spec, 60.0, tilt_deg=0.0)
+    portrait = np.zeros((640, 480, 3), np.uint8)  # higher: it sees the camera's view a few degrees off
+    match_camera(portrait, spec, 60.0, tilt_deg=4.0)
+    with pytest.raises(TiltMismatch, match="misses the top"):
+        match_camera(portrait, spec, 60.0, tilt_deg=40.0)
+    with pytest.raises(TiltMismatch, match="between -90 and 90"):
+        match_camera(portrait, spec, 60.0, tilt_deg=90.0)
 
 
 def test_match_camera_keeps_a_matching_frame_and_refuses_a_phone_that_sees_less(make_scenario):
