@@ -52,7 +52,7 @@ class Limits:
     max_ir_age: float = 30.0  # s without an IR status: none comes while no reading moves by 15
     max_frame_age: float = 0.5  # s without a camera frame (tasks that see)
     reconnects: int = 3  # tries after a failed link, 0.5 s, 1 s, 2 s apart
-    startup: float = 3.0  # s to wait for the first IR status (and frame)
+    startup: float = 3.0  # s (wall clock) to wait for the first IR status (and frame): connecting and streaming take their time
 
 
 def _log_columns() -> list[str]:
@@ -102,7 +102,7 @@ class Deployment:
                 raise StaleData(f"step refused and wheels stopped: {what} is {age:.2f} s old (limit {limit:g} s)")
 
     def _wait_for_data(self) -> None:
-        deadline = time.monotonic() + self.limits.startup / self.limits.clock
+        deadline = time.monotonic() + self.limits.startup
         while time.monotonic() < deadline:
             ir_age, frame_age, _ = self._ages()
             if math.isfinite(ir_age) and math.isfinite(frame_age):

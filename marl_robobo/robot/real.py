@@ -76,12 +76,16 @@ class VideoStream:
             self.error = err
 
     def close(self) -> None:
+        """Close the stream and wait for its thread to end: one left decoding a frame while the
+        program exits can abort it ("terminate called without an active exception")."""
         if self._socket is not None:
             try:
                 self._socket.shutdown(socket.SHUT_RDWR)
             except OSError:
                 pass
             self._socket.close()
+        if self._thread is not None:
+            self._thread.join(self.timeout)
 
 
 def wait_connected(remote, connecting: threading.Thread, timeout: float) -> bool:
