@@ -3,9 +3,16 @@
 For each map, the table runs ``--steps`` control steps through the whole robot path (the fake
 Robobo serving the robot's protocol from a world under ``--profile``, robobopy, the adapter,
 the deploy loop with its limits) and the same number of steps in the environment under the
-same profile. It prints crashes per 1000 steps of both, the control loop's latency (from
-reading the data to the command sent) and, on a link dropped on purpose, the time from the
-drop to the wheels standing still. Run: ``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
+same profile. For an obstacle-avoidance table it prints crashes per 1000 steps of both, the
+control loop's latency (from reading the data to the command sent) and, on a link dropped on
+purpose, the time from the drop to the wheels standing still. A foraging table runs
+``--episodes`` episodes (seeds: food placements) in the foraging arena for each way its frames
+can come: the simulated camera's own, a phone's (``--frame-size`` at ``--fov``, a true pinhole
+tilted as the profile tilts the camera, given ``--camera-fov`` and ``--camera-tilt``), and a
+level phone (the camera's tilt taken off it), taken for tilted as the table's camera and given
+its own tilt; it prints the food eaten and the median steps to all of it (an episode that
+leaves food counts its whole budget) beside the environment's. Run:
+``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
 """
 
 from __future__ import annotations
@@ -20,11 +27,39 @@ from marl_robobo.experiments.policies import TablePolicy
 from marl_robobo.learning import QTable
 from marl_robobo.robot.deploy import Limits, deploy
 from marl_robobo.robot.fake import Faults
+from marl_robobo.sim import load_scenario
+from marl_robobo.sim.reality import load_reality, with_values
 
 
-def deployed(table: QTable, scenario: str, profile: str, steps: int, speed: float, seed: int, faults=Faults()) -> dict:
+def deployed(table: QTable, scenario: str, profile, steps: int, speed: float, seed: int, faults=Faults(), **camera) -> dict:
     return deploy(table, f"sim:{scenario}", steps, profile=profile, speed=speed, seed=seed, faults=faults,
-                  limits=Limits(clock=speed, reconnects=0))  # fmt: skip
+                  limits=Limits(clock=speed, reconnects=0), **camera)  # fmt: skip
+
+
+def foraging(table: QTable, args) -> None:
+    """Steps to all food, deployed through each way of sending frames, beside the environment's."""
+    profile = load_reality(args.profile)
+    tilt = load_scenario("foraging").camera.tilt_deg + profile.camera.tilt_offset_deg  # the fake phone's
+    level = with_values(profile, {"camera.tilt_offset_deg": -load_scenario("foraging").camera.tilt_deg})
+    phone = {"frame_size": tuple(args.frame_size), "camera_fov": args.fov}
+    setups = {
+        "the simulated camera's frames": (profile, {}),
+        f"{args.frame_size[0]}x{args.frame_size[1]} phone at {args.fov:g} deg, {tilt:g} down": (profile, {**phone, "camera_tilt": tilt}),
+        "a level phone, taken as tilted as the table's": (level, phone),
+        "a level phone, --camera-tilt 0": (level, {**phone, "camera_tilt": 0.0}),
+    }
+    env = evaluate(TablePolicy(table), "foraging", "foraging", args.episodes, args.steps, 1000,
+                   {**table.metadata.get("env", {}), "reality": profile})  # fmt: skip
+    env_steps = env.steps_to_all_food.fillna(args.steps)
+    print(f"{'frames':>52} {'food eaten':>11} {'steps to all food, median':>26} {'latency p50 ms':>15} {'p99 ms':>8}")
+    print(f"{'(the environment, ' + args.profile + ')':>52} {env.food_collected.mean():>11.2f} {env_steps.median():>26.0f}")
+    for label, (reality, camera) in setups.items():
+        runs = [deployed(table, "foraging", reality, args.steps, args.speed, seed, **camera) for seed in range(args.episodes)]
+        eaten = np.mean([r["simulated_food_eaten"] for r in runs])
+        steps = np.median([args.steps if r["steps_to_all_food"] is None else r["steps_to_all_food"] for r in runs])
+        stops = sorted({r["stopped_by"] for r in runs if r["outcome"] != "finished"})
+        print(f"{label:>52} {eaten:>11.2f} {steps:>26.0f} {np.median([r['latency_ms_p50'] for r in runs]):>15.2f} "
+              f"{max(r['latency_ms_p99'] for r in runs):>8.2f}" + (f"   stopped by {', '.join(stops)}" if stops else ""))  # fmt: skip
 
 
 def main() -> None:
@@ -35,9 +70,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--speed", type=float, default=5.0, help="the fake robot's simulated seconds per wall second")
     parser.add_argument("--env-episodes", type=int, default=5, help="episodes of --steps in the environment")
+    parser.add_argument("--episodes", type=int, default=5, help="foraging: episodes per way of sending frames")
+    parser.add_argument("--frame-size", type=int, nargs=2, default=[480, 640], metavar=("WIDTH", "HEIGHT"),
+                        help="foraging: the phone's frames")  # fmt: skip
+    parser.add_argument("--fov", type=float, default=80.0, help="foraging: the phone's horizontal field of view, degrees")
     args = parser.parse_args()
     path = args.table / "q_table.json" if args.table.is_dir() else args.table
     table = QTable.load(path)
+    if table.task == "foraging":
+        print(f"{path}: {args.episodes} episodes of {args.steps} steps per way of sending frames under {args.profile}; "
+              f"the fake robot at {args.speed:g}x real time")  # fmt: skip
+        foraging(table, args)
+        return
     print(f"{path}: {args.steps} steps per map under {args.profile}; the fake robot at {args.speed:g}x real time")
     print(f"{'map':>14} {'steps':>6} {'deployed crashes/1000':>22} {'env crashes/1000':>17} {'latency p50 ms':>15} {'p99 ms':>8}"
           "   stopped by")  # fmt: skip

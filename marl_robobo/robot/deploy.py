@@ -220,6 +220,14 @@ def robot_address(
     return ("127.0.0.1", robot_id), fake
 
 
+def food_summary(fake: FakeRobobo, period: float) -> dict:
+    """What a fake robot in a scenario with food ate: the count, and the control steps from
+    its first wheel command to the last item (None while some are left)."""
+    total, eaten = len(fake.world.food_positions), len(fake.eaten_at)
+    steps = (fake.eaten_at[-1] - fake.first_move_at) / period if eaten == total and fake.first_move_at is not None else None
+    return {"simulated_food_eaten": eaten, "simulated_food": total, "steps_to_all_food": steps}
+
+
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
@@ -263,6 +271,8 @@ def deploy(
             fake.wait_for(lambda: (fake.commands and fake.commands[-1][1:3] == (0, 0)) or (fake.dropped_at is not None and fake.at_rest))
             summary.update(simulated_crashes=fake.crashes, crashes_per_1000_steps=1000.0 * fake.crashes / max(run.steps, 1),
                            last_wheel_command=list(fake.commands[-1][1:3]) if fake.commands else None)  # fmt: skip
+            if len(fake.world.food_positions):
+                summary.update(food_summary(fake, limits.period))
             if fake.dropped_at is not None and fake.stopped_at is not None and fake.at_rest:
                 # 0 when a stop (the watchdog's, say) had stilled the wheels before the link went
                 summary["link_lost_to_wheels_still_s"] = max(0.0, fake.stopped_at - fake.dropped_at)

@@ -130,6 +130,8 @@ class FakeRobobo:
         self.dropped_at: float | None = None  # wall time the link was dropped
         self.stopped_at: float | None = None  # wall time the wheels last came to rest
         self.unlocks: list[tuple[float, float]] = []  # simulated times an UNLOCK-MOVE was sent, and its move's end
+        self.first_move_at: float | None = None  # simulated time of the first wheel command
+        self.eaten_at: list[float] = []  # simulated time each food item was eaten
         self._command = (0, 0, 0.0)  # left, right, sim time it ends
         self._unlocks: list[tuple[float, str]] = []
         self._clients: set = set()
@@ -232,6 +234,8 @@ class FakeRobobo:
         if name in ("MOVE", "MOVE-BLOCKING"):
             left, right, duration = int(float(params["lspeed"])), int(float(params["rspeed"])), float(params["time"])
             self.commands.append((time.monotonic(), left, right, duration))
+            if self.first_move_at is None:
+                self.first_move_at = self.world.time
             if not (left or right) and not self.at_rest:  # a stop (a timed move's end is in _step)
                 self.stopped_at = time.monotonic()
             self._command = (left, right, self.world.time + duration)
@@ -338,6 +342,7 @@ class FakeRobobo:
             self.stopped_at = time.monotonic()
         events = self.world.step(duration=dt)
         self.steps += 1
+        self.eaten_at += [self.world.time] * len(events.food_eaten)
         touching = events.touched_solid(0)
         self.crashes += touching and not self._touching
         self._touching = touching

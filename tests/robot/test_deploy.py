@@ -18,7 +18,7 @@ import pytest
 from marl_robobo.envs import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable
 from marl_robobo.robot.controller import TableController
-from marl_robobo.robot.deploy import Deployment, Limits, StaleData
+from marl_robobo.robot.deploy import Deployment, Limits, StaleData, food_summary
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
 from marl_robobo.sim import BlobDetector, World
@@ -262,6 +262,24 @@ def test_the_fakes_phone_frames_carry_the_profiles_pixel_noise_scaled_to_their_p
     assert np.array_equal(quiet._frame(), quiet._frame())
 
 
+def test_the_fake_robot_counts_the_food_it_eats_from_its_first_wheel_command():
+    """Food is eaten by the fake's real world (the robot's body on an item, a physics step);
+    deploy's summary counts it and the control steps from the first command to the last item."""
+    fake = FakeRobobo("foraging", seed=0)
+    dt, period = fake.world.scenario.physics.dt, 0.2
+    assert food_summary(fake, period) == {"simulated_food_eaten": 0, "simulated_food": 7, "steps_to_all_food": None}
+    fake._step(dt)
+    fake.first_move_at = fake.world.time  # as the first MOVE message sets it
+    for eaten, (x, y) in enumerate(fake.world.food_positions, start=1):
+        fake.world.robots[0].body.position = (float(x), float(y))
+        fake._step(dt)
+        assert len(fake.eaten_at) == eaten and fake.world.food_left == 7 - eaten
+        if eaten < 7:
+            assert food_summary(fake, period)["steps_to_all_food"] is None
+    assert food_summary(fake, period) == {"simulated_food_eaten": 7, "simulated_food": 7,
+                                           "steps_to_all_food": pytest.approx(7 * dt / period)}  # fmt: skip
+
+
 def test_the_fake_robot_at_rest_stays_where_it_is(fake_factory):
     """robobo_hardware's random pushes stand for the wheels' slip: a robot whose wheels are
     stopped is held by its motors, and its pose does not drift while it waits."""
@@ -290,6 +308,7 @@ def test_deploy_on_a_fake_phones_frames_runs_from_the_command_line(tmp_path):
     summary = json.loads((tmp_path / "log" / "summary.json").read_text())
     assert summary["outcome"] == "finished" and summary["steps"] == 40 and summary["camera_fov_deg"] == 80.0
     assert summary["camera_tilt_deg"] == 10.0 and "the table's camera looks 10 degrees down; tilt the phone as much" in result.output
+    assert summary["simulated_food"] == 7 and 0 <= summary["simulated_food_eaten"] <= 7
     with open(tmp_path / "log" / "deploy.csv") as f:
         assert any(row["state"].startswith("target_") for row in csv.DictReader(f))  # the food was seen
     # The fake's phone looks down by robobo_hardware's 2 degrees more than the table's camera: given, it is turned back.
