@@ -39,8 +39,9 @@ def deployed(table: QTable, scenario: str, profile, steps: int, speed: float, se
 def foraging(table: QTable, args) -> None:
     """Steps to all food, deployed through each way of sending frames, beside the environment's."""
     profile = load_reality(args.profile)
-    tilt = load_scenario("foraging").camera.tilt_deg + profile.camera.tilt_offset_deg  # the fake phone's
-    level = with_values(profile, {"camera.tilt_offset_deg": -load_scenario("foraging").camera.tilt_deg})
+    camera_tilt = load_scenario("foraging").camera.tilt_deg
+    tilt = camera_tilt + profile.camera.tilt_offset_deg  # the fake phone's
+    level = with_values(profile, {"camera.tilt_offset_deg": -camera_tilt})
     phone = {"frame_size": tuple(args.frame_size), "camera_fov": args.fov}
     setups = {
         "the simulated camera's frames": (profile, {}),
