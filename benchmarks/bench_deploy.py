@@ -11,7 +11,10 @@ can come: the simulated camera's own, a phone's (``--frame-size`` at ``--fov``, 
 tilted as the profile tilts the camera, given ``--camera-fov`` and ``--camera-tilt``), and a
 level phone (the camera's tilt taken off it), taken for tilted as the table's camera and given
 its own tilt; it prints the food eaten and the median steps to all of it (an episode that
-leaves food counts its whole budget) beside the environment's. Run:
+leaves food counts its whole budget) beside the environment's. A predator's table (a
+predator-prey run folder's ``predator_0``) runs ``--episodes`` episodes in ``predator_prey``
+against the scripted prey, on the fake robot and in the environment; it prints how many end in
+a capture and the median steps to it (an episode without one counts its whole budget). Run:
 ``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
 """
 
@@ -22,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from marl_robobo.experiments.evaluation import evaluate
+from marl_robobo.experiments.evaluation import evaluate, evaluate_chase
+from marl_robobo.experiments.measures import episode_measures
 from marl_robobo.experiments.policies import TablePolicy
 from marl_robobo.learning import QTable
 from marl_robobo.robot.deploy import Limits, deploy
@@ -63,6 +67,18 @@ def foraging(table: QTable, args) -> None:
               f"{max(r['latency_ms_p99'] for r in runs):>8.2f}" + (f"   stopped by {', '.join(stops)}" if stops else ""))  # fmt: skip
 
 
+def chase(table: QTable, args) -> None:
+    """Captures and steps to the capture, deployed as the predator, beside the environment's."""
+    env = episode_measures("predator_prey", evaluate_chase({"predator_0": table}, "predator_prey", args.episodes, args.steps, 1000,
+                           {**table.metadata.get("env", {}), "reality": args.profile}), args.steps)  # fmt: skip
+    runs = [deployed(table, "predator_prey", args.profile, args.steps, args.speed, seed) for seed in range(args.episodes)]
+    deployed_steps = [args.steps if r["steps_to_capture"] is None else r["steps_to_capture"] for r in runs]
+    print(f"{'':>16} {'captures':>9} {'steps to the capture, median':>29} {'latency p50 ms':>15} {'p99 ms':>8}")
+    print(f"{'environment':>16} {int(env.capture_rate.sum()):>4} of {len(env):<2} {env.time_to_capture.median():>29.0f}")
+    print(f"{'fake robot':>16} {sum(r['steps_to_capture'] is not None for r in runs):>4} of {len(runs):<2} {np.median(deployed_steps):>29.0f} "
+          f"{np.median([r['latency_ms_p50'] for r in runs]):>15.2f} {max(r['latency_ms_p99'] for r in runs):>8.2f}")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("table", type=Path, help="a q_table.json or a run folder")
@@ -71,13 +87,23 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--speed", type=float, default=5.0, help="the fake robot's simulated seconds per wall second")
     parser.add_argument("--env-episodes", type=int, default=5, help="episodes of --steps in the environment")
-    parser.add_argument("--episodes", type=int, default=5, help="foraging: episodes per way of sending frames")
+    parser.add_argument("--episodes", type=int, default=5, help="foraging: episodes per way of sending frames; the chase: episodes")
     parser.add_argument("--frame-size", type=int, nargs=2, default=[480, 640], metavar=("WIDTH", "HEIGHT"),
                         help="foraging: the phone's frames")  # fmt: skip
     parser.add_argument("--fov", type=float, default=80.0, help="foraging: the phone's horizontal field of view, degrees")
     args = parser.parse_args()
-    path = args.table / "q_table.json" if args.table.is_dir() else args.table
+    path = args.table
+    if path.is_dir():
+        found = [p for p in (path / "q_table.json", path / "q_table_predator_0.json") if p.is_file()]
+        if not found:
+            parser.error(f"{path}: no q_table.json, nor a predator's q_table_predator_0.json")
+        path = found[0]
     table = QTable.load(path)
+    if table.task == "predator_prey.predator":
+        print(f"{path}: {args.episodes} episodes of {args.steps} steps against the scripted prey under {args.profile}; "
+              f"the fake robot at {args.speed:g}x real time")  # fmt: skip
+        chase(table, args)
+        return
     if table.task == "foraging":
         print(f"{path}: {args.episodes} episodes of {args.steps} steps per way of sending frames under {args.profile}; "
               f"the fake robot at {args.speed:g}x real time")  # fmt: skip

@@ -495,13 +495,15 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
               "its frames are turned to the simulated camera's view. Default: as the simulated camera looks.")  # fmt: skip
 @click.option("--frame-size", callback=_frame_size, metavar="WxH",
               help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
-def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size):
+@click.option("--agent", help="Which table of a predator-prey run folder to run (predator_0, prey_0, ...). Default: its only one.")
+def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size, agent):
     """Run a saved table's policy on a Robobo, with a live display and a log.
 
-    TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train` (obstacle avoidance
-    or foraging). Only timed moves of two control periods are sent, so a robot whose link
-    drops stops by itself; stale data stops the wheels and ends the run; Ctrl-C stops the
-    motors before exiting.
+    TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train`: obstacle avoidance,
+    foraging, or one robot's side of predator-prey (a predator's table, or a learning prey's:
+    the other robots are the world's; with sim:SCENARIO, its scripted prey). Only timed moves
+    of two control periods are sent, so a robot whose link drops stops by itself; stale data
+    stops the wheels and ends the run; Ctrl-C stops the motors before exiting.
     """
     from marl_robobo.learning import QTable, QTableMismatch
     from marl_robobo.robot.controller import TableController
@@ -510,7 +512,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     from marl_robobo.sim.camera import CameraMismatch, TiltMismatch
 
     _check_robot(robot, profile, frame_size=frame_size)
-    path = table_or_run / "q_table.json" if table_or_run.is_dir() else table_or_run
+    path = _deploy_table(table_or_run, agent)
     try:
         table = QTable.load(path)
     except (FileNotFoundError, QTableMismatch) as err:
@@ -723,6 +725,26 @@ def _driven_by(policy: str, tables: list) -> str:
         return f"{policy} policy"
     meta = tables[0].metadata
     return f"{meta.get('protocol', 'a table')}, seed {meta.get('seed', '?')}"
+
+
+def _deploy_table(table_or_run: Path, agent: str | None) -> Path:
+    """The table file deploy runs: TABLE_OR_RUN itself, a run folder's single-robot table, or
+    one of a predator-prey run folder's (``agent``'s, or its only one)."""
+    if not table_or_run.is_dir():
+        if agent is not None:
+            raise click.BadParameter("picks a table of a predator-prey run folder; TABLE_OR_RUN is a table file", param_hint="--agent")
+        return table_or_run
+    agents = sorted(p.stem[len("q_table_"):] for p in table_or_run.glob("q_table_*.json"))
+    if not agents:
+        if agent is not None:
+            raise click.BadParameter("picks a table of a predator-prey run folder; this run has one table", param_hint="--agent")
+        return table_or_run / "q_table.json"
+    if agent is None and len(agents) > 1:
+        raise click.BadParameter(f"this predator-prey run has a table for each of {', '.join(agents)}: pick one", param_hint="--agent")
+    agent = agents[0] if agent is None else agent
+    if agent not in agents:
+        raise click.BadParameter(f"this run has no table for {agent!r}; it has {', '.join(agents)}", param_hint="--agent")
+    return table_or_run / f"q_table_{agent}.json"
 
 
 def _evaluation_epsilon(table_or_run: Path) -> float:

@@ -40,8 +40,8 @@ from marl_robobo.sim.render import compose
 from marl_robobo.sim.scenario import Scenario
 from marl_robobo.tasks.actions import wheel_commands
 from marl_robobo.tasks.controllers import scripted
-from marl_robobo.tasks.perception import BlobStates, target_state
-from marl_robobo.tasks.predator_prey import SEEN, SEEN_CLOSE, Chase, PreyRewards
+from marl_robobo.tasks.perception import BlobStates
+from marl_robobo.tasks.predator_prey import SEEN, SEEN_CLOSE, Chase, ChaseRole, PreyRewards
 
 
 class PredatorPreyEnv(ParallelEnv):
@@ -171,9 +171,10 @@ class PredatorPreyEnv(ParallelEnv):
             else:
                 self.scripted_prey[i] = f"prey_{k}"
         self.possible_agents = list(self.robot_of)
-        detectors = {"predator": BlobDetector((self.task.prey_colour,)), "prey": BlobDetector((self.task.predator_colour,))}
-        self._detector_of = [detectors[r.role] for r in self.scenario.robots]  # each robot looks for the other role
-        self._names_of = [self._state_names(i) for i in range(len(self.scenario.robots))]
+        self._take_task(self.task)
+        detectors = {role: BlobDetector((chaser.colour,)) for role, chaser in self._roles.items()}  # each looks for the other role
+        self._detector_of = [detectors[r.role] for r in self.scenario.robots]
+        self._names_of = [role.states for role in self._role_of]
         n = len(self.task.actions)
         high = feature_space_high(self.scenario, with_blob=True)
         self._feature_high = high
@@ -186,6 +187,12 @@ class PredatorPreyEnv(ParallelEnv):
         self._reward_keys = {a: self._reward_terms_of(a) for a in self.possible_agents}
         self._viewer = None
         self.np_random, _ = seeding.np_random(None)
+
+    def _take_task(self, task: Chase) -> None:
+        """Run the chase as ``task`` says (its IR states calibrated to this episode's response curve)."""
+        self.task = task
+        self._roles = {role: task.role(role) for role in ("predator", "prey")}
+        self._role_of = [self._roles[r.role] for r in self.scenario.robots]
 
     def _reward_terms_of(self, agent: str) -> tuple[str, ...]:
         """The names of an agent's reward terms (every step gives all of them)."""
@@ -208,12 +215,20 @@ class PredatorPreyEnv(ParallelEnv):
     def _sense_all(self) -> list[tuple]:
         """Every robot's IR readings, target blob and discrete state after a step or reset."""
         readings, frames = self.world.ir().readings, self.world.camera_frames()
-        ir, blobs, memory = self.task.ir, self.task.blobs, self._memory
         sensed = []
-        for i, detector in enumerate(self._detector_of):
+        for i, (role, detector) in enumerate(zip(self._role_of, self._detector_of)):
             (blob,) = detector.detect(frames[i]).values()
-            sensed.append((readings[i], blob, target_state(ir, blobs, readings[i], blob, memory[i], last_seen_steps=self.task.last_seen_steps)))
+            sensed.append((readings[i], blob, role.state(readings[i], blob, self._memory[i])))
         return sensed
+
+    def perception(self, role: str) -> tuple[ChaseRole, BlobDetector]:
+        """How a robot of ``role`` (``"predator"`` or ``"prey"``) turns its readings and frame
+        into its state: its side of the chase and its blob detector (what a robot controller
+        running its table needs)."""
+        if role not in self._roles:
+            raise ValueError(f"a chase role is 'predator' or 'prey', got {role!r}")
+        robot = (self.predators if role == "predator" else self.prey)[0]
+        return self._role_of[robot], self._detector_of[robot]
 
     def _observation(self, agent: str, readings, blob, state: int):
         if self.observation_mode == "discrete":
@@ -222,8 +237,8 @@ class PredatorPreyEnv(ParallelEnv):
 
     def agent_table_labels(self, agent: str) -> tuple[str, tuple[str, ...]]:
         """The task name and state labels of an agent's Q-table."""
-        role = self._role(self.robot_of[agent])
-        return f"predator_prey.{role}", self._state_names(self.robot_of[agent])
+        role = self._role_of[self.robot_of[agent]]
+        return role.name, role.states
 
     def controller_record(self, agent: str) -> dict:
         """An agent's action wheel commands and perception settings, for its table's file."""
@@ -231,15 +246,13 @@ class PredatorPreyEnv(ParallelEnv):
         target = {"priority": "target", "last_seen_steps": self.task.last_seen_steps}
         return controller_record(self.task.actions, self.task.ir, self.task.blobs, self._detector_of[robot], target)
 
-    def _state_names(self, robot: int):
-        return self.task.predator_states if self._role(robot) == "predator" else self.task.prey_states
-
     # ------------------------------------------------------------------ API
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, _ = seeding.np_random(seed)
-        self.task, drawn = draw_reality(self.world, self.task, self.reality, self.reality_ranges, self.np_random)
+        task, drawn = draw_reality(self.world, self.task, self.reality, self.reality_ranges, self.np_random)
+        self._take_task(task)
         self.world.reset(rng=self.np_random)
         self.agents = list(self.possible_agents)
         self._memory = {i: {} for i in range(len(self.scenario.robots))}

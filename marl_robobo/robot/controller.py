@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from marl_robobo.envs.predator_prey_v0 import PredatorPreyEnv
 from marl_robobo.envs.single_agent import ForagingEnv, ObstacleAvoidanceEnv
 from marl_robobo.learning import QTable, allowed_actions, check_epsilon, epsilon_greedy_action
 from marl_robobo.sim.camera import check_tilt, match_camera, phone_view
@@ -22,7 +23,8 @@ from marl_robobo.sim.reality import RealityProfile, load_reality
 from marl_robobo.tasks.actions import wheel_commands
 from marl_robobo.tasks.single import remember_action
 
-_ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv}
+_ENVS = {"obstacle_avoidance": ObstacleAvoidanceEnv, "foraging": ForagingEnv, "predator_prey": PredatorPreyEnv}
+_TASKS = ("obstacle_avoidance", "foraging", "predator_prey.predator", "predator_prey.prey")  # what a table's task may be
 
 
 class Decision(NamedTuple):
@@ -34,7 +36,9 @@ class Decision(NamedTuple):
 
 
 class TableController:
-    """The greedy policy of a single-robot task's table, from raw readings and a BGR frame.
+    """The greedy policy of a table, from one robot's raw readings and BGR frame: a
+    single-robot task's, or a predator's or a learning prey's of the chase (its own side of it,
+    :class:`~marl_robobo.tasks.predator_prey.ChaseRole`: the other robots are the world's).
 
     ``response`` is the IR curve the readings come from (``"hardware"`` for a real Robobo, or
     a profile's): thresholds keep their trained distances on it. With ``epsilon``, a uniformly
@@ -47,17 +51,19 @@ class TableController:
 
     def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0,
                  camera_fov: float | None = None, camera_tilt: float | None = None):  # fmt: skip
-        if table.task not in _ENVS:
-            raise ValueError(f"deploy runs the single-robot tasks {sorted(_ENVS)}; this table is for {table.task!r}")
+        task_name, _, role = table.task.partition(".")
+        if task_name not in _ENVS or (task_name == "predator_prey") != bool(role):
+            raise ValueError(f"deploy runs tables of {', '.join(_TASKS)}; this table is for {table.task!r}")
         reality = dataclasses.replace(load_reality("nominal"), ir=dataclasses.replace(RealityProfile().ir, response=response))
-        env = _ENVS[table.task](reality=reality, **table.metadata.get("env", {}))
-        table.check_fits(env.task.name, env.task.states, [a.name for a in env.task.actions])
-        self.table, self.task, self.detector = table, env.task, env.detector
+        env = _ENVS[task_name](reality=reality, **table.metadata.get("env", {}))
+        task, detector = env.perception(role) if role else (env.task, env.detector)
+        table.check_fits(task.name, task.states, [a.name for a in task.actions])
+        self.table, self.task, self.detector = table, task, detector
         self.camera, self.camera_fov = env.world.camera.spec, camera_fov
         self.camera_tilt = None if camera_tilt is None else check_tilt(camera_tilt)
         phone_view(self.camera.width, self.camera.height, self.camera, camera_fov)  # a phone too narrow: an error before the robot moves
         self.rng, self.epsilon = np.random.default_rng(seed), check_epsilon(epsilon)
-        self.allowed = allowed_actions(env.task.action_mask)
+        self.allowed = allowed_actions(task.action_mask)
         self.memory: dict = {}
 
     @property

@@ -228,6 +228,24 @@ def food_summary(fake: FakeRobobo, period: float) -> dict:
     return {"simulated_food_eaten": eaten, "simulated_food": total, "steps_to_all_food": steps}
 
 
+def chase_summary(fake: FakeRobobo, period: float) -> dict:
+    """What a fake robot in a chase did: its captures (a prey's: of it), and the control steps
+    from its first wheel command to the first (None without one)."""
+    first = fake.captured_at[0] if fake.captured_at else None
+    steps = (first - fake.first_move_at) / period if first is not None and fake.first_move_at is not None else None
+    return {"simulated_captures": len(fake.captured_at), "steps_to_capture": steps}
+
+
+def check_role(table, fake: FakeRobobo) -> None:
+    """A chase table's role is the fake robot's (its scenario's first robot), or a ValueError."""
+    _, _, role = table.task.partition(".")
+    robot = fake.world.scenario.robots[0]
+    if role and robot.role != role:
+        raise ValueError(f"this table is a {role}'s; the fake robot is {fake.world.scenario.name}'s first robot, "
+                         f"{robot.name!r}, a{'n' if robot.role[0] in 'aeiou' else ''} {robot.role}: give a scenario whose "
+                         f"first robot is a {role}")  # fmt: skip
+
+
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
@@ -247,6 +265,8 @@ def deploy(
     A robot that cannot be reached raises :class:`RobotLinkError`."""
     with contextlib.ExitStack() as stack:
         address, fake = robot_address(stack, robot, profile, speed, seed, faults, frame_size, camera_fov)
+        if fake is not None:
+            check_role(table, fake)
         response = fake.world.scenario.ir.response if fake else "hardware"
         controller = TableController(table, response=response, seed=seed, epsilon=epsilon, camera_fov=camera_fov,
                                      camera_tilt=camera_tilt)  # fmt: skip
@@ -273,6 +293,8 @@ def deploy(
                            last_wheel_command=list(fake.commands[-1][1:3]) if fake.commands else None)  # fmt: skip
             if len(fake.world.food_positions):
                 summary.update(food_summary(fake, limits.period))
+            if {"predator", "prey"} <= {spec.role for spec in fake.world.scenario.robots}:
+                summary.update(chase_summary(fake, limits.period))
             if fake.dropped_at is not None and fake.stopped_at is not None and fake.at_rest:
                 # 0 when a stop (the watchdog's, say) had stilled the wheels before the link went
                 summary["link_lost_to_wheels_still_s"] = max(0.0, fake.stopped_at - fake.dropped_at)

@@ -16,6 +16,11 @@ noise, each scaled to the frame: the noise, given per simulated pixel, is that m
 stronger per phone pixel as a simulated pixel spans phone pixels across, so that it averages
 down to the profile's over a simulated pixel's area.
 
+The wire drives the scenario's first robot. In a predator-prey scenario the others run their
+scripts, each control step on what it senses, as the environment drives them (a scripted prey
+wanders or flees; a learning one stands still), and the robot touching one of the other role
+is a capture (:attr:`FakeRobobo.captured_at`): a captured prey stops.
+
 Faults can be injected: the link dropped after some seconds (the server then stops listening,
 as a robot gone from the network), IR statuses or frames stopped, every reply delayed.
 
@@ -38,11 +43,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from marl_robobo.envs.common import ir_states
 from marl_robobo.robot import wire
-from marl_robobo.sim import World, load_scenario
+from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.camera import PhoneCamera
 from marl_robobo.sim.reality import NoiseBank, load_reality
 from marl_robobo.sim.scenario import Scenario
+from marl_robobo.tasks.controllers import scripted
+from marl_robobo.tasks.predator_prey import Chase
 
 
 @dataclass(frozen=True)
@@ -112,6 +120,8 @@ class FakeRobobo:
         scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.world = World(scenario, seed=seed, reality=_hardware_only(self.profile))
         self.world.reset()
+        self._others = self._scripted_robots()
+        self._rng = np.random.default_rng((seed, 1))  # the scripted robots' own draws
         self._phone = self._phone_camera(frame_size, fov_deg)
         self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps
         self.robot_id = robot_id  # None when the ports are given instead
@@ -132,6 +142,9 @@ class FakeRobobo:
         self.unlocks: list[tuple[float, float]] = []  # simulated times an UNLOCK-MOVE was sent, and its move's end
         self.first_move_at: float | None = None  # simulated time of the first wheel command
         self.eaten_at: list[float] = []  # simulated time each food item was eaten
+        self.captured_at: list[float] = []  # simulated time of each capture the robot made (or, a prey, suffered)
+        self._captured: set[int] = set()  # the other robots it captured, or that captured it
+        self._substeps = 0
         self._command = (0, 0, 0.0)  # left, right, sim time it ends
         self._unlocks: list[tuple[float, str]] = []
         self._clients: set = set()
@@ -334,15 +347,50 @@ class FakeRobobo:
                     self._send_frame()
             await asyncio.sleep(dt / self.speed / 2)
 
+    def _scripted_robots(self) -> dict[int, tuple]:
+        """The scripted controller, blob detector and IR states of every other robot that the
+        scenario drives by a script (a predator-prey scenario's prey); the rest stand still."""
+        chase = Chase(ir=ir_states(self.world.scenario, None))
+        others = {}
+        for i, spec in enumerate(self.world.scenario.robots[1:], start=1):
+            if spec.role in ("predator", "prey") and spec.controller != "learning":
+                role = chase.role(spec.role)
+                others[i] = scripted(spec.controller, spec.difficulty), BlobDetector((role.colour,)), chase.ir
+        return others
+
+    def _drive_others(self) -> None:
+        """One control step of the scripted robots, on what each senses now, as the environment drives them."""
+        readings, frames = self.world.ir().readings, self.world.camera_frames()
+        for i, (controller, detector, ir) in self._others.items():
+            (blob,) = detector.detect(frames[i]).values()
+            commands = (0, 0) if i in self._captured else controller.act(ir.calibrated(readings[i]), blob, self._rng)
+            self.world.set_wheels(i, *commands)
+
+    def _capture(self, contacts) -> None:
+        """A predator and a prey touching, the robot one of them, is a capture: the prey stops."""
+        roles = [spec.role for spec in self.world.scenario.robots]
+        for pair in contacts:
+            if 0 in pair:
+                other = pair[1] if pair[0] == 0 else pair[0]
+                if other not in self._captured and {roles[0], roles[other]} == {"predator", "prey"}:
+                    self._captured.add(other)
+                    self.captured_at.append(self.world.time)
+                    if other in self._others:
+                        self.world.set_wheels(other, 0, 0)
+
     def _step(self, dt: float) -> None:
         left, right, until = self._command
         if (left or right) and self.world.time >= until:
             self._command = (0, 0, until)
             self.world.set_wheels(0, 0, 0)
             self.stopped_at = time.monotonic()
+        if self._others and self._substeps % self.world.scenario.physics.substeps == 0:
+            self._drive_others()
         events = self.world.step(duration=dt)
         self.steps += 1
+        self._substeps += 1
         self.eaten_at += [self.world.time] * len(events.food_eaten)
+        self._capture(events.robot_contacts)
         touching = events.touched_solid(0)
         self.crashes += touching and not self._touching
         self._touching = touching

@@ -10,8 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from marl_robobo.sim.vision import Blob
 from marl_robobo.tasks.actions import CHASE_ACTIONS, Action
-from marl_robobo.tasks.perception import BlobStates, IRStates, target_states
+from marl_robobo.tasks.perception import BlobStates, IRStates, target_state, target_states
 
 PREDATOR_STATES: tuple[str, ...] = target_states("prey")
 PREDATOR_REWARDS: tuple[float, ...] = (5, 5, 5, 10, 20, 10, -10, -10, -10, -10, -10, -10)
@@ -56,6 +59,10 @@ class Chase:
     prey_colour: str = "red"
     predator_colour: str = "yellow"
 
+    def role(self, role: str) -> "ChaseRole":
+        """The chase as one robot of ``role`` (``"predator"`` or ``"prey"``) senses and acts in it."""
+        return ChaseRole(self, role)
+
     def predator_terms(self, state: int, captures: int, touching: bool = False) -> dict[str, float]:
         terms = {"state": float(self.predator_rewards[state])}
         if self.capture_reward:
@@ -73,3 +80,39 @@ class Chase:
             "seen_close": r.seen_close * seen_close_by,
             "captured": r.captured if captured else 0.0,
         }
+
+
+@dataclass(frozen=True)
+class ChaseRole:
+    """One robot's side of the chase, from what that robot alone senses: its table's name,
+    states and actions, the colour it looks for (a predator the prey's, a prey the
+    predator's) and its state from its own readings and target blob, as a single-robot task
+    has them; the environment and the robot controller both take a robot's state from here."""
+
+    chase: Chase
+    role: str  # "predator" or "prey"
+    needs_camera: bool = True
+    action_mask = None  # every action may be taken in every state
+
+    def __post_init__(self):
+        if self.role not in ("predator", "prey"):
+            raise ValueError(f"a chase role is 'predator' or 'prey', got {self.role!r}")
+
+    @property
+    def name(self) -> str:
+        return f"{self.chase.name}.{self.role}"
+
+    @property
+    def states(self) -> tuple[str, ...]:
+        return self.chase.predator_states if self.role == "predator" else self.chase.prey_states
+
+    @property
+    def actions(self) -> tuple[Action, ...]:
+        return self.chase.actions
+
+    @property
+    def colour(self) -> str:
+        return self.chase.prey_colour if self.role == "predator" else self.chase.predator_colour
+
+    def state(self, readings: np.ndarray, blob: Blob | None, memory: dict) -> int:
+        return target_state(self.chase.ir, self.chase.blobs, readings, blob, memory, last_seen_steps=self.chase.last_seen_steps)

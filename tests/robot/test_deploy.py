@@ -16,14 +16,17 @@ import numpy as np
 import pytest
 
 from marl_robobo.envs import ForagingEnv, ObstacleAvoidanceEnv
+from marl_robobo.envs.predator_prey_v0 import PredatorPreyEnv
 from marl_robobo.learning import QTable
 from marl_robobo.robot.controller import TableController
-from marl_robobo.robot.deploy import Deployment, Limits, StaleData, food_summary
+from marl_robobo.robot.deploy import Deployment, Limits, StaleData, chase_summary, food_summary
 from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError, wait_connected
 from marl_robobo.sim import BlobDetector, World
 from marl_robobo.sim.camera import CameraMismatch, match_camera
 from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.tasks.actions import CHASE_ACTIONS
+from marl_robobo.tasks.predator_prey import PREDATOR_STATES
 from marl_robobo.tasks.single import OA_STATES
 
 robobopy = pytest.importorskip("robobopy.Robobo")
@@ -126,6 +129,116 @@ def test_a_searching_foraging_table_drives_on_when_nothing_has_been_seen_for_lon
     decisions = [controller.decide(np.zeros(8), np.zeros((48, 64, 3), np.uint8)) for _ in range(6)]
     assert [d.state_name for d in decisions] == ["nothing"] * 4 + ["nothing_searching"] * 2
     assert [d.action for d in decisions] == ["back_right"] * 4 + ["forwards"] * 2
+
+
+def pursuit_values(states) -> np.ndarray:
+    """A hand-written chase table's values over ``states`` (a predator's or a prey's): towards
+    the other robot in view, round where it was last seen, away from an obstacle (as a
+    predator's, 9 captures of the wanderer in 10 episodes in the environment)."""
+    best = {"far_left": "up_left", "far_centre": "forwards", "far_right": "up_right",
+            "close_left": "up_left", "close_centre": "forwards", "close_right": "up_right",
+            "object_front": "turn_cw_or_forwards", "object_left": "up_right", "object_right": "up_left",
+            "nothing_last_seen_left": "turn_ccw_or_forwards", "nothing_last_seen_right": "turn_cw_or_forwards",
+            "nothing": "turn_ccw_or_forwards"}  # fmt: skip
+    target = states[0].split("_")[0]  # "prey" or "predator"
+    actions = [a.name for a in CHASE_ACTIONS]
+    return np.array([[1.0 if a == best[s.removeprefix(f"{target}_")] else 0.0 for a in actions] for s in states])
+
+
+def pursuit_table(tmp_path, name: str) -> QTable:
+    """:func:`pursuit_values` as a predator's table, saved in ``tmp_path`` as ``name``."""
+    table = QTable("predator_prey.predator", PREDATOR_STATES, [a.name for a in CHASE_ACTIONS], pursuit_values(PREDATOR_STATES),
+                   metadata={"env": {}})  # fmt: skip
+    table.save(tmp_path / name)
+    return table
+
+
+@pytest.mark.parametrize("agent", ["predator_0", "prey_0"])
+def test_a_chase_tables_controller_takes_the_states_the_environment_takes(agent):
+    """A predator's or a learning prey's table on the robot: from the robot's own readings and
+    frame, the controller's state is the environment's, step for step, and its greedy action
+    drives the robot there as the environment's table would."""
+    env = PredatorPreyEnv(scenario="predator_prey_learning")
+    role = agent.split("_")[0]
+    task, states = env.agent_table_labels(agent)
+    actions = [a.name for a in env.task.actions]
+    values = pursuit_values(states) + 0.1 * np.random.default_rng(0).random((len(states), len(actions)))  # ties broken
+    controller = TableController(QTable(task, states, actions, values, metadata={"env": {"scenario": "predator_prey_learning"}}),
+                                 response="simulation")  # fmt: skip
+    assert controller.task.name == f"predator_prey.{role}" and controller.needs_camera
+    tables = {a: values if a == agent else pursuit_values(env.agent_table_labels(a)[1]) for a in env.possible_agents}  # they meet
+    robot, seen, steps = env.robot_of[agent], 0, 0
+    for seed in range(8):  # the robots meet, and most episodes end in a capture within 100 steps
+        _, infos = env.reset(seed=seed)
+        controller.memory = {}
+        while agent in env.agents:
+            decision = controller.decide(infos[agent]["ir"], env.world.camera_frames()[robot])
+            assert decision.state == infos[agent]["state"], (seed, steps)
+            assert decision.action == actions[int(np.argmax(values[decision.state]))]
+            seen += infos[agent]["sees_target"]
+            moves = {a: int(np.argmax(tables[a][infos[a]["state"]])) for a in env.agents}
+            _, _, _, _, infos = env.step(moves)
+            steps += 1
+    assert seen > 50 and steps > 300, (seen, steps)  # the other robot was in view often enough to test the blob states
+
+
+def test_the_fake_robots_scripted_prey_runs_until_the_robot_catches_it():
+    """In a chase scenario the fake's other robots run their scripts on what they sense (the
+    wanderer drives), and a predator robot touching the prey captures it: the prey stops, and
+    deploy's summary counts the capture from the first wheel command."""
+    fake = FakeRobobo("predator_prey", seed=0)
+    dt, substeps, period = fake.world.scenario.physics.dt, fake.world.scenario.physics.substeps, 0.2
+    prey = fake.world.robots[1]
+    start = np.array(prey.body.position)
+    for _ in range(5 * substeps):  # a second of the robot's time
+        fake._step(dt)
+    assert np.linalg.norm(np.array(prey.body.position) - start) > 0.05
+    assert chase_summary(fake, period) == {"simulated_captures": 0, "steps_to_capture": None}
+    fake.first_move_at = fake.world.time
+    x, y = prey.body.position
+    fake.world.robots[0].body.position = (x + 0.1, y)  # the predator's body against the prey's
+    fake._step(dt)
+    assert len(fake.captured_at) == 1
+    assert chase_summary(fake, period) == {"simulated_captures": 1, "steps_to_capture": pytest.approx(dt / period)}
+    fake.world.robots[0].body.position = (x + 1.0, y)  # out of reach again
+    for _ in range(2 * substeps):
+        fake._step(dt)
+    caught_at = np.array(prey.body.position)
+    for _ in range(5 * substeps):
+        fake._step(dt)
+    assert np.linalg.norm(np.array(prey.body.position) - caught_at) < 1e-3 and len(fake.captured_at) == 1
+
+
+def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path):
+    """A co-training run folder holds a table per agent: deploy asks which, and runs the
+    predator's on the fake robot against its scripted prey; a prey's table on a fake whose
+    robot is a predator is refused before the robot moves."""
+    import json
+
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    pursuit_table(run, "q_table_predator_0.json")
+    prey = PredatorPreyEnv(scenario="predator_prey_learning")
+    task, states = prey.agent_table_labels("prey_0")
+    QTable(task, states, [a.name for a in prey.task.actions], metadata={"env": {"scenario": "predator_prey_learning"}}).save(
+        run / "q_table_prey_0.json")  # fmt: skip
+    base = ["deploy", str(run), "--robot", "sim:predator_prey", "--steps", "60", "--speed", "10", "--log", str(tmp_path / "log")]
+    result = CliRunner().invoke(main, base)
+    assert result.exit_code == 2 and "--agent" in result.output and "predator_0, prey_0" in result.output, result.output
+    result = CliRunner().invoke(main, [*base, "--agent", "prey_1"])
+    assert result.exit_code == 2 and "no table for 'prey_1'" in result.output, result.output
+    result = CliRunner().invoke(main, [*base, "--agent", "prey_0"])
+    assert result.exit_code == 2 and "a prey's" in result.output and "a predator" in result.output, result.output
+    result = CliRunner().invoke(main, [*base, "--agent", "predator_0"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "log" / "summary.json").read_text())
+    assert summary["outcome"] == "finished" and summary["steps"] == 60 and summary["simulated_captures"] in (0, 1)
+    with open(tmp_path / "log" / "deploy.csv") as f:
+        assert {row["state"] for row in csv.DictReader(f)} <= set(PREDATOR_STATES)
 
 
 def robobopy_connect(rob, timeout: float = 10.0) -> None:
