@@ -5,6 +5,7 @@ when a send fails, re-raises errors in its socket thread and waits without timeo
 
 - connecting waits at most ``timeout`` seconds, around a race in robobopy 1.5's ``connect()``
   (:func:`wait_connected`), and a failed send is a :class:`RobotLinkError`, never an exit;
+  robobopy's prints while it connects and when the link closes are kept out of the output;
 - every status is stamped when it arrives, so the age of the IR readings and of the frame is
   known (:meth:`RealRobobo.ir_age`, :meth:`RealRobobo.frame_age`);
 - wheels are driven by timed, non-blocking moves only (:meth:`RealRobobo.drive`): a robot whose
@@ -147,6 +148,7 @@ class RealRobobo(IRobobo):
             remote.connectionState = ConnectionState.DISCONNECTED  # ends robobopy's wait loop
             raise RobotLinkError(f"no Robobo answered at {self.host}:{wire.control_port(self.robot_id)} "
                                  f"within {self.timeout:g} s")  # fmt: skip
+        remote.ws.on_close = self._closed  # robobopy's prints "### closed connection ###" into the program's output
         # robobopy's enum sends "HIGH", which the app rejects: ask for the 100 ms period by name.
         self._send_raw("SET-SENSOR-FREQUENCY", {"frequency": "FAST"})
         if self.camera:
@@ -154,6 +156,12 @@ class RealRobobo(IRobobo):
             self.video = VideoStream(self.host, wire.control_port(self.robot_id) + wire.VIDEO_OFFSET, self.timeout)
             self.video.start()
         return self
+
+    def _closed(self, ws, status_code, message) -> None:
+        """The link closed (the socket's thread calls it): disconnected, as robobopy marks it, without its print."""
+        from robobopy.utils.ConnectionState import ConnectionState
+
+        self._robobo.rem.connectionState = ConnectionState.DISCONNECTED
 
     def _connect_quietly(self) -> None:
         import contextlib

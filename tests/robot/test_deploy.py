@@ -235,6 +235,7 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
     assert result.exit_code == 2 and "a prey's" in result.output and "a predator" in result.output, result.output
     result = CliRunner().invoke(main, [*base, "--agent", "predator_0"])
     assert result.exit_code == 0, result.output
+    assert "closed connection" not in result.output  # robobopy's print when the link closes is kept out
     summary = json.loads((tmp_path / "log" / "summary.json").read_text())
     assert summary["outcome"] == "finished" and summary["steps"] == 60 and summary["simulated_captures"] in (0, 1)
     with open(tmp_path / "log" / "deploy.csv") as f:
