@@ -457,7 +457,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
     """Serve the Robobo remote protocol from a simulated robot, until Ctrl-C.
 
     robobopy, RoboboSim clients and `marl-robobo deploy` talk to it as to a real Robobo:
-    WebSocket control on the port, the JPEG video stream on the next.
+    WebSocket control on the port, the JPEG video stream on the next. The client drives the
+    scenario's first robot; in a predator-prey scenario the scripted prey runs as in the
+    environment, and touching it is a capture.
     """
     from marl_robobo.robot.fake import FakeRobobo, Faults
 
