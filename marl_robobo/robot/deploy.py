@@ -220,11 +220,16 @@ def robot_address(
     return ("127.0.0.1", robot_id), fake
 
 
+def _steps_from_first_move(fake: FakeRobobo, at: float | None, period: float) -> float | None:
+    """Control steps of ``period`` s from a fake robot's first wheel command to the simulated time ``at`` (None: not yet)."""
+    return None if at is None or fake.first_move_at is None else (at - fake.first_move_at) / period
+
+
 def food_summary(fake: FakeRobobo, period: float) -> dict:
     """What a fake robot in a scenario with food ate: the count, and the control steps from
     its first wheel command to the last item (None while some are left)."""
     total, eaten = len(fake.world.food_positions), len(fake.eaten_at)
-    steps = (fake.eaten_at[-1] - fake.first_move_at) / period if eaten == total and fake.first_move_at is not None else None
+    steps = _steps_from_first_move(fake, fake.eaten_at[-1] if eaten == total else None, period)
     return {"simulated_food_eaten": eaten, "simulated_food": total, "steps_to_all_food": steps}
 
 
@@ -232,8 +237,7 @@ def chase_summary(fake: FakeRobobo, period: float) -> dict:
     """What a fake robot in a chase did: its captures (a prey's: of it), and the control steps
     from its first wheel command to the first (None without one)."""
     first = fake.captured_at[0] if fake.captured_at else None
-    steps = (first - fake.first_move_at) / period if first is not None and fake.first_move_at is not None else None
-    return {"simulated_captures": len(fake.captured_at), "steps_to_capture": steps}
+    return {"simulated_captures": len(fake.captured_at), "steps_to_capture": _steps_from_first_move(fake, first, period)}
 
 
 def check_role(table, fake: FakeRobobo) -> None:
