@@ -297,7 +297,7 @@ def deploy(
                            last_wheel_command=list(fake.commands[-1][1:3]) if fake.commands else None)  # fmt: skip
             if len(fake.world.food_positions):
                 summary.update(food_summary(fake, limits.period))
-            if {"predator", "prey"} <= {spec.role for spec in fake.world.scenario.robots}:
+            if {"predator", "prey"} <= set(fake.roles):
                 summary.update(chase_summary(fake, limits.period))
             if fake.dropped_at is not None and fake.stopped_at is not None and fake.at_rest:
                 # 0 when a stop (the watchdog's, say) had stilled the wheels before the link went

@@ -120,6 +120,7 @@ class FakeRobobo:
         scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.world = World(scenario, seed=seed, reality=_hardware_only(self.profile))
         self.world.reset()
+        self.roles = [spec.role for spec in scenario.robots]  # each robot's: "agent", "predator" or "prey"
         self._others = self._scripted_robots()
         self._rng = np.random.default_rng((seed, 1))  # the scripted robots' own draws
         self._phone = self._phone_camera(frame_size, fov_deg)
@@ -368,11 +369,10 @@ class FakeRobobo:
 
     def _capture(self, contacts) -> None:
         """A predator and a prey touching, the robot one of them, is a capture: the prey stops."""
-        roles = [spec.role for spec in self.world.scenario.robots]
         for pair in contacts:
             if 0 in pair:
                 other = pair[1] if pair[0] == 0 else pair[0]
-                if other not in self._captured and {roles[0], roles[other]} == {"predator", "prey"}:
+                if other not in self._captured and {self.roles[0], self.roles[other]} == {"predator", "prey"}:
                     self._captured.add(other)
                     self.captured_at.append(self.world.time)
                     if other in self._others:
