@@ -14,8 +14,10 @@ its own tilt; it prints the food eaten and the median steps to all of it (an epi
 leaves food counts its whole budget) beside the environment's. A predator's table (a
 predator-prey run folder's ``predator_0``) runs ``--episodes`` episodes in ``predator_prey``
 against the scripted prey, on the fake robot and in the environment; it prints how many end in
-a capture and the median steps to it (an episode without one counts its whole budget). Run:
-``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
+a capture and the median steps to it (an episode without one counts its whole budget). A
+co-training run folder's pair (``predator_0`` and ``prey_0``) runs in
+``predator_prey_learning``: in the environment, and on the fake robot as each side, the other
+driven by its table inside the fake. Run: ``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
 """
 
 from __future__ import annotations
@@ -35,9 +37,9 @@ from marl_robobo.sim import load_scenario
 from marl_robobo.sim.reality import load_reality, with_values
 
 
-def deployed(table: QTable, scenario: str, profile, steps: int, speed: float, seed: int, faults=Faults(), **camera) -> dict:
+def deployed(table: QTable, scenario: str, profile, steps: int, speed: float, seed: int, faults=Faults(), **options) -> dict:
     return deploy(table, f"sim:{scenario}", steps, profile=profile, speed=speed, seed=seed, faults=faults,
-                  limits=Limits(clock=speed, reconnects=0), **camera)  # fmt: skip
+                  limits=Limits(clock=speed, reconnects=0), **options)  # fmt: skip
 
 
 def foraging(table: QTable, args) -> None:
@@ -67,16 +69,23 @@ def foraging(table: QTable, args) -> None:
               f"{max(r['latency_ms_p99'] for r in runs):>8.2f}" + (f"   stopped by {', '.join(stops)}" if stops else ""))  # fmt: skip
 
 
-def chase(table: QTable, args) -> None:
-    """Captures and steps to the capture, deployed as the predator, beside the environment's."""
-    env = episode_measures("predator_prey", evaluate_chase({"predator_0": table}, "predator_prey", args.episodes, args.steps, 1000,
-                           {**table.metadata.get("env", {}), "reality": args.profile}), args.steps)  # fmt: skip
-    runs = [deployed(table, "predator_prey", args.profile, args.steps, args.speed, seed) for seed in range(args.episodes)]
-    deployed_steps = [args.steps if r["steps_to_capture"] is None else r["steps_to_capture"] for r in runs]
-    print(f"{'':>16} {'captures':>9} {'steps to the capture, median':>29} {'latency p50 ms':>15} {'p99 ms':>8}")
-    print(f"{'environment':>16} {int(env.capture_rate.sum()):>4} of {len(env):<2} {env.time_to_capture.median():>29.0f}")
-    print(f"{'fake robot':>16} {sum(r['steps_to_capture'] is not None for r in runs):>4} of {len(runs):<2} {np.median(deployed_steps):>29.0f} "
-          f"{np.median([r['latency_ms_p50'] for r in runs]):>15.2f} {max(r['latency_ms_p99'] for r in runs):>8.2f}")  # fmt: skip
+def chase(tables: dict[str, QTable], args) -> None:
+    """Captures and steps to the capture, deployed as each side that has a table (a lone
+    predator against the scripted prey; a co-trained pair each against the other's table),
+    beside the environment's."""
+    scenario = "predator_prey_learning" if "prey_0" in tables else "predator_prey"
+    options = {**tables["predator_0"].metadata.get("env", {}), "reality": args.profile}
+    env = episode_measures("predator_prey", evaluate_chase(tables, scenario, args.episodes, args.steps, 1000, options), args.steps)
+    print(f"{'':>28} {'captures':>9} {'steps to the capture, median':>29} {'latency p50 ms':>15} {'p99 ms':>8}")
+    print(f"{'environment':>28} {int(env.capture_rate.sum()):>4} of {len(env):<2} {env.time_to_capture.median():>29.0f}")
+    for agent, table in tables.items():
+        opponents = {name: other for name, other in tables.items() if name != agent}
+        runs = [deployed(table, scenario, args.profile, args.steps, args.speed, seed, agent=agent, opponents=opponents)
+                for seed in range(args.episodes)]  # fmt: skip
+        steps = [args.steps if r["steps_to_capture"] is None else r["steps_to_capture"] for r in runs]
+        print(f"{'fake robot as ' + agent:>28} {sum(r['steps_to_capture'] is not None for r in runs):>4} of {len(runs):<2} "
+              f"{np.median(steps):>29.0f} {np.median([r['latency_ms_p50'] for r in runs]):>15.2f} "
+              f"{max(r['latency_ms_p99'] for r in runs):>8.2f}")  # fmt: skip
 
 
 def main() -> None:
@@ -100,9 +109,13 @@ def main() -> None:
         path = found[0]
     table = QTable.load(path)
     if table.task == "predator_prey.predator":
-        print(f"{path}: {args.episodes} episodes of {args.steps} steps against the scripted prey under {args.profile}; "
-              f"the fake robot at {args.speed:g}x real time")  # fmt: skip
-        chase(table, args)
+        tables = {"predator_0": table}
+        if (path.parent / "q_table_prey_0.json").is_file() and path.name == "q_table_predator_0.json":
+            tables["prey_0"] = QTable.load(path.parent / "q_table_prey_0.json")
+        against = "each other" if len(tables) > 1 else "the scripted prey"
+        print(f"{path.parent if len(tables) > 1 else path}: {args.episodes} episodes of {args.steps} steps against {against} "
+              f"under {args.profile}; the fake robot at {args.speed:g}x real time")  # fmt: skip
+        chase(tables, args)
         return
     if table.task == "foraging":
         print(f"{path}: {args.episodes} episodes of {args.steps} steps per way of sending frames under {args.profile}; "

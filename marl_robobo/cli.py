@@ -452,24 +452,49 @@ def _check_robot(robot: str, profile: str, **fake_only) -> None:
 @click.option("--frame-size", callback=_frame_size, metavar="WxH",
               help="Send frames of this size, as a phone does (a Robobo: 480x640). Default: the scenario camera's.")  # fmt: skip
 @click.option("--fov", type=_FOV, help="The frames' horizontal field of view, degrees. Default: the scenario camera's.")
+@click.option("--driven", help="The scenario's robot the client drives, by name. Default: its first.")
+@click.option("--tables", "tables_run", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="A predator-prey run folder: its tables drive the scenario's other learning robots they are named for.")  # fmt: skip
 def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after, stop_irs_after, stop_frames_after, reply_delay,
-                frame_size, fov):  # fmt: skip
+                frame_size, fov, driven, tables_run):  # fmt: skip
     """Serve the Robobo remote protocol from a simulated robot, until Ctrl-C.
 
     robobopy, RoboboSim clients and `marl-robobo deploy` talk to it as to a real Robobo:
     WebSocket control on the port, the JPEG video stream on the next. The client drives the
-    scenario's first robot; in a predator-prey scenario the scripted prey runs as in the
-    environment, and touching it is a capture.
+    scenario's first robot (or --driven); in a predator-prey scenario a scripted prey runs as
+    in the environment, a learning robot runs its table from --tables (or stands still), and a
+    predator touching a prey is a capture.
     """
-    from marl_robobo.robot.fake import FakeRobobo, Faults
+    from marl_robobo.learning import QTable, QTableMismatch
+    from marl_robobo.robot.fake import FakeRobobo, Faults, check_tables, fake_opponents
 
     faults = Faults(drop_after, stop_irs_after, stop_frames_after, reply_delay)
+    scenario = _load(scenario)
+    names = [spec.name for spec in scenario.robots]
+    if driven is not None and driven not in names:
+        raise click.BadParameter(f"{scenario.name} has no robot {driven!r}; its robots are {', '.join(names)}", param_hint="--driven")
+    driven = names.index(driven) if driven is not None else 0
+    tables = {}
+    if tables_run is not None:
+        try:
+            run_tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(tables_run.glob("q_table_*.json"))}
+            tables = fake_opponents(run_tables, scenario, driven)
+            if not run_tables:
+                raise ValueError(f"{tables_run} holds no predator-prey tables (q_table_<agent>.json)")
+            if not tables:
+                raise ValueError(f"none of {tables_run}'s tables ({', '.join(run_tables)}) is for a learning robot of "
+                                 f"{scenario.name} other than the one the client drives")  # fmt: skip
+            check_tables(scenario, driven, tables)
+        except (QTableMismatch, ValueError) as err:
+            raise click.BadParameter(str(err), param_hint="--tables") from None
     try:
-        fake = FakeRobobo(_load(scenario), profile, host, port, None if port else robot_id, speed, seed, faults,
-                          frame_size=frame_size, fov_deg=fov)  # fmt: skip
+        fake = FakeRobobo(scenario, profile, host, port, None if port else robot_id, speed, seed, faults,
+                          frame_size=frame_size, fov_deg=fov, driven=driven, tables=tables)  # fmt: skip
     except (KeyError, FileNotFoundError, ValueError) as err:
         raise click.BadParameter(message_of(err), param_hint="--profile") from None
-    click.echo(f"fake Robobo ({fake.profile.name}) in {fake.world.scenario.name}: ws://{host}:{fake.port}, video on "
+    driving = f", the client driving {names[driven]}" if len(names) > 1 else ""
+    driving += "".join(f", {name} running its table from {tables_run}" for name in tables)
+    click.echo(f"fake Robobo ({fake.profile.name}) in {fake.world.scenario.name}{driving}: ws://{host}:{fake.port}, video on "
                f"{fake.video_port}; Ctrl-C stops it")  # fmt: skip
     try:
         fake.serve_forever()
@@ -503,8 +528,10 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train`: obstacle avoidance,
     foraging, or one robot's side of predator-prey (a predator's table, or a learning prey's:
-    the other robots are the world's; with sim:SCENARIO, its scripted prey). Only timed moves
-    of two control periods are sent, so a robot whose link drops stops by itself; stale data
+    the other robots are the world's). With sim:SCENARIO the table drives the robot --agent
+    names, or the first of its role; a scripted prey runs its script, and a co-training run
+    folder's other tables drive the learning robots they are named for. Only timed moves of
+    two control periods are sent, so a robot whose link drops stops by itself; stale data
     stops the wheels and ends the run; Ctrl-C stops the motors before exiting.
     """
     from marl_robobo.learning import QTable, QTableMismatch
@@ -514,9 +541,10 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     from marl_robobo.sim.camera import CameraMismatch, TiltMismatch
 
     _check_robot(robot, profile, frame_size=frame_size)
-    path = _deploy_table(table_or_run, agent)
+    path, agent, others = _deploy_table(table_or_run, agent)
     try:
         table = QTable.load(path)
+        opponents = {name: QTable.load(other) for name, other in others.items()}  # a co-training run's other sides
     except (FileNotFoundError, QTableMismatch) as err:
         raise click.BadParameter(str(err), param_hint="TABLE_OR_RUN") from None
     if epsilon is None:
@@ -539,7 +567,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
 
         try:
             summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon, camera_fov=camera_fov,
-                          frame_size=frame_size, camera_tilt=camera_tilt)  # fmt: skip
+                          frame_size=frame_size, camera_tilt=camera_tilt, agent=agent, opponents=opponents)  # fmt: skip
         except CameraMismatch as err:
             raise click.BadParameter(str(err), param_hint="--camera-tilt" if isinstance(err, TiltMismatch) else "--camera-fov") from None
         except (QTableMismatch, ValueError) as err:
@@ -729,24 +757,25 @@ def _driven_by(policy: str, tables: list) -> str:
     return f"{meta.get('protocol', 'a table')}, seed {meta.get('seed', '?')}"
 
 
-def _deploy_table(table_or_run: Path, agent: str | None) -> Path:
-    """The table file deploy runs: TABLE_OR_RUN itself, a run folder's single-robot table, or
-    one of a predator-prey run folder's (``agent``'s, or its only one)."""
+def _deploy_table(table_or_run: Path, agent: str | None) -> tuple[Path, str | None, dict[str, Path]]:
+    """The table file deploy runs (TABLE_OR_RUN itself, a run folder's single-robot table, or
+    one of a predator-prey run folder's: ``agent``'s, or its only one), the agent it is for
+    (None but in a predator-prey run folder), and that folder's other tables by agent."""
     if not table_or_run.is_dir():
         if agent is not None:
             raise click.BadParameter("picks a table of a predator-prey run folder; TABLE_OR_RUN is a table file", param_hint="--agent")
-        return table_or_run
-    agents = sorted(p.stem[len("q_table_"):] for p in table_or_run.glob("q_table_*.json"))
-    if not agents:
+        return table_or_run, None, {}
+    tables = {p.stem[len("q_table_"):]: p for p in sorted(table_or_run.glob("q_table_*.json"))}
+    if not tables:
         if agent is not None:
             raise click.BadParameter("picks a table of a predator-prey run folder; this run has one table", param_hint="--agent")
-        return table_or_run / "q_table.json"
-    if agent is None and len(agents) > 1:
-        raise click.BadParameter(f"this predator-prey run has a table for each of {', '.join(agents)}: pick one", param_hint="--agent")
-    agent = agents[0] if agent is None else agent
-    if agent not in agents:
-        raise click.BadParameter(f"this run has no table for {agent!r}; it has {', '.join(agents)}", param_hint="--agent")
-    return table_or_run / f"q_table_{agent}.json"
+        return table_or_run / "q_table.json", None, {}
+    if agent is None and len(tables) > 1:
+        raise click.BadParameter(f"this predator-prey run has a table for each of {', '.join(tables)}: pick one", param_hint="--agent")
+    agent = next(iter(tables)) if agent is None else agent
+    if agent not in tables:
+        raise click.BadParameter(f"this run has no table for {agent!r}; it has {', '.join(tables)}", param_hint="--agent")
+    return tables.pop(agent), agent, tables
 
 
 def _evaluation_epsilon(table_or_run: Path) -> float:

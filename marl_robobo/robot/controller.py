@@ -42,14 +42,15 @@ class TableController:
 
     ``response`` is the IR curve the readings come from (``"hardware"`` for a real Robobo, or
     a profile's): thresholds keep their trained distances on it. With ``epsilon``, a uniformly
-    random action instead at that share of the steps (drawn from ``seed``'s generator; one the
-    task's action mask allows, where the table was trained with one). ``camera_fov`` is the
-    phone's horizontal field of view in degrees (None: the simulated camera's) and
-    ``camera_tilt`` how far it looks down, in degrees (None: as the simulated camera does): a
-    frame of another size, field of view or tilt is brought to what the simulated camera saw.
+    random action instead at that share of the steps (drawn from ``seed``'s generator, an int
+    or a tuple of them; one the task's action mask allows, where the table was trained with
+    one). ``camera_fov`` is the phone's horizontal field of view in degrees (None: the
+    simulated camera's) and ``camera_tilt`` how far it looks down, in degrees (None: as the
+    simulated camera does): a frame of another size, field of view or tilt is brought to what
+    the simulated camera saw.
     """
 
-    def __init__(self, table: QTable, response: str = "hardware", seed: int = 0, epsilon: float = 0.0,
+    def __init__(self, table: QTable, response: str = "hardware", seed: int | tuple[int, ...] = 0, epsilon: float = 0.0,
                  camera_fov: float | None = None, camera_tilt: float | None = None):  # fmt: skip
         task_name, _, role = table.task.partition(".")
         if task_name not in _ENVS or (task_name == "predator_prey") != bool(role):

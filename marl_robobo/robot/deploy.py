@@ -32,9 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from marl_robobo.robot.controller import TableController
-from marl_robobo.robot.fake import FakeRobobo, Faults, free_robot_id
+from marl_robobo.robot.fake import FakeRobobo, Faults, fake_opponents, free_robot_id
 from marl_robobo.robot.real import RealRobobo, RobotLinkError
+from marl_robobo.sim import load_scenario
 from marl_robobo.sim.geometry import IR_NAMES
+from marl_robobo.sim.scenario import Scenario
 
 
 class StaleData(RuntimeError):
@@ -203,12 +205,13 @@ def parse_robot(robot: str) -> tuple[str, int | None, str | None]:
 
 def robot_address(
     stack: contextlib.ExitStack, robot: str, profile: str = "robobo_hardware", speed: float = 1.0, seed: int = 0,
-    faults=None, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None,
+    faults=None, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None, **fake_options,
 ) -> tuple[tuple[str, int], FakeRobobo | None]:
     """The (host, robot id) of ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO``), and for
     ``sim:`` the fake Robobo started for it in ``stack`` (under ``profile`` at ``speed``, with
-    ``faults``, sending frames of ``frame_size`` at ``fov_deg``; None for a real robot).
-    ``frame_size`` with a real robot is an error: it sends its own."""
+    ``faults``, sending frames of ``frame_size`` at ``fov_deg``, and ``fake_options``, such as
+    the robot it drives; None for a real robot). ``frame_size`` with a real robot is an error:
+    it sends its own."""
     host, robot_id, scenario = parse_robot(robot)
     if host != "sim":
         if frame_size is not None:
@@ -216,7 +219,7 @@ def robot_address(
         return (host, robot_id), None
     robot_id = free_robot_id()
     fake = stack.enter_context(FakeRobobo(scenario, profile, robot_id=robot_id, speed=speed, seed=seed, faults=faults or Faults(),
-                                          frame_size=frame_size, fov_deg=fov_deg))  # fmt: skip
+                                          frame_size=frame_size, fov_deg=fov_deg, **fake_options))  # fmt: skip
     return ("127.0.0.1", robot_id), fake
 
 
@@ -240,20 +243,27 @@ def chase_summary(fake: FakeRobobo, period: float) -> dict:
     return {"simulated_captures": len(fake.captured_at), "steps_to_capture": _steps_from_first_move(fake, first, period)}
 
 
-def check_role(table, fake: FakeRobobo) -> None:
-    """A chase table's role is the fake robot's (its scenario's first robot), or a ValueError."""
+def driven_robot(table, scenario: Scenario, agent: str | None = None) -> int:
+    """The robot of ``scenario`` a fake Robobo running ``table`` drives: for a chase table the
+    robot named ``agent`` if it has the table's role, else the first that has; for another
+    task the first. A scenario without a robot of the table's role is a ValueError."""
     _, _, role = table.task.partition(".")
-    robot = fake.world.scenario.robots[0]
-    if role and robot.role != role:
-        raise ValueError(f"this table is a {role}'s; the fake robot is {fake.world.scenario.name}'s first robot, "
-                         f"{robot.name!r}, a{'n' if robot.role[0] in 'aeiou' else ''} {robot.role}: give a scenario whose "
-                         f"first robot is a {role}")  # fmt: skip
+    if not role:
+        return 0
+    roles = [spec.role for spec in scenario.robots]
+    names = [spec.name for spec in scenario.robots]
+    if agent in names and roles[names.index(agent)] == role:
+        return names.index(agent)
+    if role not in roles:
+        raise ValueError(f"this table is a {role}'s; {scenario.name} has no {role} robot for it to drive: give a chase scenario")
+    return roles.index(role)
 
 
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
     camera_fov: float | None = None, frame_size: tuple[int, int] | None = None, camera_tilt: float | None = None,
+    agent: str | None = None, opponents: dict | None = None,
 ) -> dict:  # fmt: skip
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
@@ -266,11 +276,18 @@ def deploy(
     degrees (None: as the simulated camera does); its frames are brought to the simulated
     camera's size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
     simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
+    On a fake robot a chase table drives the robot named ``agent`` (or the first of its
+    role; :func:`driven_robot`), and ``opponents``, other tables by agent name (a co-training
+    run's), drive the scenario's other learning robots of those names (:func:`fake_opponents`).
     A robot that cannot be reached raises :class:`RobotLinkError`."""
+    fake_options = {}
+    _, _, scenario = parse_robot(robot)
+    if scenario is not None:
+        scenario = load_scenario(scenario)
+        driven = driven_robot(table, scenario, agent)
+        fake_options = {"driven": driven, "tables": fake_opponents(opponents or {}, scenario, driven)}
     with contextlib.ExitStack() as stack:
-        address, fake = robot_address(stack, robot, profile, speed, seed, faults, frame_size, camera_fov)
-        if fake is not None:
-            check_role(table, fake)
+        address, fake = robot_address(stack, robot, profile, speed, seed, faults, frame_size, camera_fov, **fake_options)
         response = fake.world.scenario.ir.response if fake else "hardware"
         controller = TableController(table, response=response, seed=seed, epsilon=epsilon, camera_fov=camera_fov,
                                      camera_tilt=camera_tilt)  # fmt: skip
@@ -298,7 +315,8 @@ def deploy(
             if len(fake.world.food_positions):
                 summary.update(food_summary(fake, limits.period))
             if {"predator", "prey"} <= set(fake.roles):
-                summary.update(chase_summary(fake, limits.period))
+                summary.update(chase_summary(fake, limits.period), simulated_robot=fake.world.robots[fake.index].name,
+                               opponent_tables=sorted(fake_options["tables"]))  # fmt: skip
             if fake.dropped_at is not None and fake.stopped_at is not None and fake.at_rest:
                 # 0 when a stop (the watchdog's, say) had stilled the wheels before the link went
                 summary["link_lost_to_wheels_still_s"] = max(0.0, fake.stopped_at - fake.dropped_at)

@@ -16,10 +16,12 @@ noise, each scaled to the frame: the noise, given per simulated pixel, is that m
 stronger per phone pixel as a simulated pixel spans phone pixels across, so that it averages
 down to the profile's over a simulated pixel's area.
 
-The wire drives the scenario's first robot. In a predator-prey scenario the others run their
-scripts, each control step on what it senses, as the environment drives them (a scripted prey
-wanders or flees; a learning one stands still), and the robot touching one of the other role
-is a capture (:attr:`FakeRobobo.captured_at`): a captured prey stops.
+The wire drives one robot of the scenario (its first unless told another). In a predator-prey
+scenario the others run, each control step on what it senses, as the environment drives them:
+a scripted prey its script (it wanders or flees), a learning robot the table given for it
+(greedily; a co-trained opponent), or it stands still. A predator touching a prey is a capture:
+a captured prey stops, and :attr:`FakeRobobo.captured_at` records the captures the driven robot
+makes or suffers.
 
 Faults can be injected: the link dropped after some seconds (the server then stops listening,
 as a robot gone from the network), IR statuses or frames stopped, every reply delayed.
@@ -44,7 +46,9 @@ import cv2
 import numpy as np
 
 from marl_robobo.envs.common import ir_states
+from marl_robobo.learning import QTable
 from marl_robobo.robot import wire
+from marl_robobo.robot.controller import TableController
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.camera import PhoneCamera
 from marl_robobo.sim.reality import NoiseBank, load_reality
@@ -97,6 +101,32 @@ def free_robot_id(host: str = "127.0.0.1", first: int | None = None) -> int:
     raise OSError("no free robot id found")
 
 
+def learning_robots(scenario: Scenario, driven: int) -> dict[str, int]:
+    """The learning robots of a chase scenario but the ``driven`` one: index by name."""
+    return {spec.name: i for i, spec in enumerate(scenario.robots) if spec.role != "agent" and spec.controller == "learning" and i != driven}
+
+
+def fake_opponents(tables: dict[str, QTable], scenario: Scenario, driven: int) -> dict[str, QTable]:
+    """Of a co-training run's other ``tables`` (by agent name), those that drive a learning
+    robot of ``scenario`` of that name other than the ``driven`` one, as on the fake robot
+    (the others are left out: a scripted robot keeps its script)."""
+    learning = learning_robots(scenario, driven)
+    return {name: table for name, table in tables.items() if name in learning}
+
+
+def check_tables(scenario: Scenario, driven: int, tables: dict[str, QTable]) -> None:
+    """Each of ``tables`` names a learning robot of the chase other than the ``driven`` one,
+    and is a table of that robot's role; else a ValueError."""
+    learning = learning_robots(scenario, driven)
+    for name, table in tables.items():
+        if name not in learning:
+            raise ValueError(f"a table drives another learning robot of a chase: {name!r} is not one in {scenario.name} "
+                             f"(those are {', '.join(learning) or 'none'})")  # fmt: skip
+        role = scenario.robots[learning[name]].role
+        if table.task != f"predator_prey.{role}":
+            raise ValueError(f"the table for {name!r} is for {table.task!r}; {name} is a {role}")
+
+
 def _hardware_only(profile):
     """The profile without what the server's clock and protocol provide themselves."""
     act = dataclasses.replace(profile.actuation, latency=0.0, period_jitter=0.0, blocking_early=0.0)
@@ -107,12 +137,15 @@ def _hardware_only(profile):
 
 class FakeRobobo:
     """A simulated Robobo behind the robot's own protocol. ``port`` 0 picks free ports (see
-    :attr:`port` and :attr:`video_port` once started); ``robot_id`` k uses the robot's ports."""
+    :attr:`port` and :attr:`video_port` once started); ``robot_id`` k uses the robot's ports.
+    ``driven`` is the scenario's robot the wire drives (a name or an index); ``tables`` drive
+    other learning robots of a chase, by name."""
 
     def __init__(
         self, scenario: str | Scenario = "oa_obstacles", profile: str = "robobo_hardware", host: str = "127.0.0.1",
         port: int | None = 0, robot_id: int | None = None, speed: float = 1.0, seed: int = 0, faults: Faults = Faults(),
         password: str = "", fps: float = 10.0, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None,
+        driven: str | int = 0, tables: dict[str, QTable] | None = None,
     ):  # fmt: skip
         if speed <= 0 or not math.isfinite(speed):
             raise ValueError(f"speed must be a positive number, got {speed!r}")
@@ -120,8 +153,9 @@ class FakeRobobo:
         scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.world = World(scenario, seed=seed, reality=_hardware_only(self.profile))
         self.world.reset()
+        self.index = self.world.robot(driven).index  # the robot the wire drives
         self.roles = [spec.role for spec in scenario.robots]  # each robot's: "agent", "predator" or "prey"
-        self._others = self._scripted_robots()
+        self._others = self._other_robots(tables or {}, seed)
         self._rng = np.random.default_rng((seed, 1))  # the scripted robots' own draws
         self._phone = self._phone_camera(frame_size, fov_deg)
         self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps
@@ -144,7 +178,7 @@ class FakeRobobo:
         self.first_move_at: float | None = None  # simulated time of the first wheel command
         self.eaten_at: list[float] = []  # simulated time each food item was eaten
         self.captured_at: list[float] = []  # simulated time of each capture the robot made (or, a prey, suffered)
-        self._captured: set[int] = set()  # the other robots it captured, or that captured it
+        self._caught: set[int] = set()  # the prey captured so far
         self._substeps = 0
         self._command = (0, 0, 0.0)  # left, right, sim time it ends
         self._unlocks: list[tuple[float, str]] = []
@@ -253,7 +287,7 @@ class FakeRobobo:
             if not (left or right) and not self.at_rest:  # a stop (a timed move's end is in _step)
                 self.stopped_at = time.monotonic()
             self._command = (left, right, self.world.time + duration)
-            self.world.set_wheels(0, left, right)
+            self.world.set_wheels(self.index, left, right)
             if name == "MOVE-BLOCKING":
                 unlock = self.world.time + max(duration - wire.UNLOCK_EARLY, 0.0)
                 self._unlocks.append((unlock, str(params.get("blockid", message.get("id", ""))), self.world.time + duration))
@@ -316,9 +350,9 @@ class FakeRobobo:
     def _frame(self) -> np.ndarray:
         """The frame the phone sends now."""
         if self._phone is None:
-            return self.world.camera_frame(0)
+            return self.world.camera_frame(self.index)
         phone, blur, noise = self._phone
-        frame = phone.render(self.world.poses, self.world.scene)[0]
+        frame = phone.render(self.world.poses, self.world.scene)[self.index]
         if blur:
             frame = cv2.GaussianBlur(frame, (0, 0), blur)
         return noise.add(frame) if noise is not None else frame
@@ -348,41 +382,59 @@ class FakeRobobo:
                     self._send_frame()
             await asyncio.sleep(dt / self.speed / 2)
 
-    def _scripted_robots(self) -> dict[int, tuple]:
-        """The scripted controller, blob detector and IR states of every other robot that the
-        scenario drives by a script (a predator-prey scenario's prey); the rest stand still."""
+    def _other_robots(self, tables: dict[str, QTable], seed: int) -> dict[int, object]:
+        """What drives each other robot of a chase, by index: a scripted prey's controller, its
+        blob detector and IR states, or for a learning robot the :class:`TableController` of
+        its table in ``tables`` (by name); a learning robot without one stands still."""
+        check_tables(self.world.scenario, self.index, tables)
         chase = Chase(ir=ir_states(self.world.scenario, None))
-        others = {}
-        for i, spec in enumerate(self.world.scenario.robots[1:], start=1):
-            if spec.role in ("predator", "prey") and spec.controller != "learning":
+        others: dict[int, object] = {}
+        for i, spec in enumerate(self.world.scenario.robots):
+            if i == self.index or spec.role == "agent":
+                continue
+            if spec.controller != "learning":
                 role = chase.role(spec.role)
                 others[i] = scripted(spec.controller, spec.difficulty), BlobDetector((role.colour,)), chase.ir
+            elif spec.name in tables:
+                others[i] = TableController(tables[spec.name], response=self.world.scenario.ir.response, seed=(seed, 2, i))
         return others
 
     def _drive_others(self) -> None:
-        """One control step of the scripted robots, on what each senses now, as the environment drives them."""
+        """One control step of the other robots, on what each senses now, as the environment drives them."""
         readings, frames = self.world.ir().readings, self.world.camera_frames()
-        for i, (controller, detector, ir) in self._others.items():
-            (blob,) = detector.detect(frames[i]).values()
-            commands = (0, 0) if i in self._captured else controller.act(ir.calibrated(readings[i]), blob, self._rng)
+        for i, driver in self._others.items():
+            if i in self._caught:
+                commands = (0, 0)
+            elif isinstance(driver, TableController):
+                decision = driver.decide(readings[i], frames[i])
+                commands = decision.left, decision.right
+            else:
+                controller, detector, ir = driver
+                (blob,) = detector.detect(frames[i]).values()
+                commands = controller.act(ir.calibrated(readings[i]), blob, self._rng)
             self.world.set_wheels(i, *commands)
 
     def _capture(self, contacts) -> None:
-        """A predator and a prey touching, the robot one of them, is a capture: the prey stops."""
+        """A predator and a prey touching is a capture: the prey stops (the driven robot goes
+        where the wire drives it), and one the driven robot takes part in is recorded."""
         for pair in contacts:
-            if 0 in pair:
-                other = pair[1] if pair[0] == 0 else pair[0]
-                if other not in self._captured and {self.roles[0], self.roles[other]} == {"predator", "prey"}:
-                    self._captured.add(other)
-                    self.captured_at.append(self.world.time)
-                    if other in self._others:
-                        self.world.set_wheels(other, 0, 0)
+            roles = [self.roles[i] for i in pair]
+            if sorted(roles) != ["predator", "prey"]:
+                continue
+            prey = pair[roles.index("prey")]
+            if prey in self._caught:
+                continue
+            self._caught.add(prey)
+            if self.index in pair:
+                self.captured_at.append(self.world.time)
+            if prey in self._others:
+                self.world.set_wheels(prey, 0, 0)
 
     def _step(self, dt: float) -> None:
         left, right, until = self._command
         if (left or right) and self.world.time >= until:
             self._command = (0, 0, until)
-            self.world.set_wheels(0, 0, 0)
+            self.world.set_wheels(self.index, 0, 0)
             self.stopped_at = time.monotonic()
         if self._others and self._substeps % self.world.scenario.physics.substeps == 0:
             self._drive_others()
@@ -391,7 +443,7 @@ class FakeRobobo:
         self._substeps += 1
         self.eaten_at += [self.world.time] * len(events.food_eaten)
         self._capture(events.robot_contacts)
-        touching = events.touched_solid(0)
+        touching = events.touched_solid(self.index)
         self.crashes += touching and not self._touching
         self._touching = touching
         for unlock in [u for u in self._unlocks if u[0] <= self.world.time + 1e-9]:  # time is a sum of substeps
@@ -400,13 +452,13 @@ class FakeRobobo:
             self._broadcast(wire.status("UNLOCK-MOVE", {"blockid": unlock[1]}))
 
     def _send_irs(self) -> None:
-        readings = np.rint(self.world.ir().readings[0])
+        readings = np.rint(self.world.ir().readings[self.index])
         if self._sent_irs is None or np.abs(readings - self._sent_irs).max() > wire.IR_BAND:
             self._sent_irs = readings
             self._broadcast(wire.status("IRS", wire.irs_value(readings)))
 
     def _send_wheels(self) -> None:
-        vl, vr = self.world.robots[0].wheel_speeds
+        vl, vr = self.world.robots[self.index].wheel_speeds
         self._broadcast(wire.status("WHEELS", {"wheelPosR": 0, "wheelPosL": 0, "wheelSpeedR": int(round(vr * 1000)),
                                                "wheelSpeedL": int(round(vl * 1000))}))  # fmt: skip
 
@@ -436,4 +488,4 @@ class FakeRobobo:
     @property
     def pose(self) -> tuple[float, float, float]:
         """The simulated robot's pose (m, m, rad): what only the simulator knows."""
-        return tuple(float(v) for v in self.world.poses[0])
+        return tuple(float(v) for v in self.world.poses[self.index])

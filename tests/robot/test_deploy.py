@@ -145,11 +145,13 @@ def pursuit_values(states) -> np.ndarray:
     return np.array([[1.0 if a == best[s.removeprefix(f"{target}_")] else 0.0 for a in actions] for s in states])
 
 
-def pursuit_table(tmp_path, name: str) -> QTable:
-    """:func:`pursuit_values` as a predator's table, saved in ``tmp_path`` as ``name``."""
+def pursuit_table(tmp_path=None, name: str = "", scenario: str | None = None) -> QTable:
+    """:func:`pursuit_values` as a predator's table (trained in ``scenario``: None, the
+    environment's default), saved in ``tmp_path`` as ``name`` where given."""
     table = QTable("predator_prey.predator", PREDATOR_STATES, [a.name for a in CHASE_ACTIONS], pursuit_values(PREDATOR_STATES),
-                   metadata={"env": {}})  # fmt: skip
-    table.save(tmp_path / name)
+                   metadata={"env": {"scenario": scenario} if scenario else {}})  # fmt: skip
+    if tmp_path is not None:
+        table.save(tmp_path / name)
     return table
 
 
@@ -209,10 +211,40 @@ def test_the_fake_robots_scripted_prey_runs_until_the_robot_catches_it():
     assert np.linalg.norm(np.array(prey.body.position) - caught_at) < 1e-3 and len(fake.captured_at) == 1
 
 
+def test_the_fake_drives_the_robot_it_is_told_and_a_table_drives_a_learning_opponent():
+    """The wire can drive any robot of the scenario (here the learning prey); a table given for
+    another learning robot drives it on what it senses (the pursuit table's predator catches
+    the prey standing still, which a predator standing still never would); a table for a
+    robot that is not another learning one, or of the wrong role, is refused."""
+    predator = pursuit_table(scenario="predator_prey_learning")
+    fake = FakeRobobo("predator_prey_learning", seed=0, driven="prey_0", tables={"predator_0": predator})
+    dt, substeps = fake.world.scenario.physics.dt, fake.world.scenario.physics.substeps
+    assert fake.index == 1 and fake.roles[fake.index] == "prey"
+    for _ in range(200 * substeps):
+        fake._step(dt)
+        if fake.captured_at:
+            break
+    assert len(fake.captured_at) == 1  # the driven prey was caught by the table-driven predator
+    fake = FakeRobobo("predator_prey_learning", seed=0, driven="prey_0")
+    start = fake.world.poses.copy()
+    fake._handle({"name": "MOVE", "parameters": {"lspeed": 50, "rspeed": 50, "time": 1.0}})
+    for _ in range(substeps):
+        fake._step(dt)
+    moved = np.linalg.norm(fake.world.poses[:, :2] - start[:, :2], axis=1)
+    assert moved[1] > 0.02 and moved[0] < 1e-6, moved  # the wire drives the prey; the predator, without a table, stands still
+    with pytest.raises(ValueError, match="'prey_0' is not one in predator_prey"):  # a scripted prey keeps its script
+        FakeRobobo("predator_prey", tables={"prey_0": predator})
+    with pytest.raises(ValueError, match="'predator_0' is not one"):  # the wire drives it
+        FakeRobobo("predator_prey_learning", tables={"predator_0": predator})
+    with pytest.raises(ValueError, match="is for 'predator_prey.predator'; prey_0 is a prey"):
+        FakeRobobo("predator_prey_learning", tables={"prey_0": predator})
+
+
 def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path):
     """A co-training run folder holds a table per agent: deploy asks which, and runs the
-    predator's on the fake robot against its scripted prey; a prey's table on a fake whose
-    robot is a predator is refused before the robot moves."""
+    predator's on the fake robot against its scripted prey, or the learning prey's against
+    the run's predator table; a table on a fake whose scenario has no robot of its role is
+    refused before the robot moves."""
     import json
 
     from click.testing import CliRunner
@@ -231,15 +263,22 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
     assert result.exit_code == 2 and "--agent" in result.output and "predator_0, prey_0" in result.output, result.output
     result = CliRunner().invoke(main, [*base, "--agent", "prey_1"])
     assert result.exit_code == 2 and "no table for 'prey_1'" in result.output, result.output
-    result = CliRunner().invoke(main, [*base, "--agent", "prey_0"])
-    assert result.exit_code == 2 and "a prey's" in result.output and "a predator" in result.output, result.output
+    result = CliRunner().invoke(main, [*base[:2], "--robot", "sim:oa_obstacles", *base[4:], "--agent", "prey_0"])
+    assert result.exit_code == 2 and "a prey's; oa_obstacles has no prey robot" in result.output, result.output
     result = CliRunner().invoke(main, [*base, "--agent", "predator_0"])
     assert result.exit_code == 0, result.output
     assert "closed connection" not in result.output  # robobopy's print when the link closes is kept out
     summary = json.loads((tmp_path / "log" / "summary.json").read_text())
     assert summary["outcome"] == "finished" and summary["steps"] == 60 and summary["simulated_captures"] in (0, 1)
+    assert summary["simulated_robot"] == "predator_0" and summary["opponent_tables"] == []  # the prey runs its script
     with open(tmp_path / "log" / "deploy.csv") as f:
         assert {row["state"] for row in csv.DictReader(f)} <= set(PREDATOR_STATES)
+    result = CliRunner().invoke(main, [*base[:2], "--robot", "sim:predator_prey_learning", *base[4:], "--agent", "prey_0"])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "log" / "summary.json").read_text())
+    assert summary["simulated_robot"] == "prey_0" and summary["opponent_tables"] == ["predator_0"]
+    with open(tmp_path / "log" / "deploy.csv") as f:
+        assert {row["state"] for row in csv.DictReader(f)} <= set(states)
 
 
 def robobopy_connect(rob, timeout: float = 10.0) -> None:
