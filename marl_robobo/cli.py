@@ -394,7 +394,11 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     click.echo("median over runs:\n" + summary(table).to_string())
     if (table.task == "obstacle_avoidance").any():
         click.echo(f"runs at most {SAFE_CRASHES:g} crashes per 1000 steps on every map:\n" + safe_runs(table).round(3).to_string())
-    click.echo("rank correlation of nominal and perturbed scores across runs:\n" + correlations.round(2).to_string(index=False))
+    if correlations.spearman.notna().any():
+        click.echo("rank correlation of nominal and perturbed scores across runs:\n" + correlations.round(2).to_string(index=False))
+    else:  # the CSV keeps the NaNs
+        click.echo(f"rank correlation of nominal and perturbed scores across runs: none (it needs 3 runs of a task with some "
+                   f"spread; the most here: {correlations.runs.max()})")  # fmt: skip
     click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
 
 

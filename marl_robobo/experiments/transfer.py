@@ -42,6 +42,7 @@ from marl_robobo.experiments.measures import (
     task_estimates,
 )
 from marl_robobo.experiments.runs import RunDirectory, load_tables
+from marl_robobo.sim import World, load_scenario
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
 
@@ -158,12 +159,15 @@ def transfer(
     """:func:`transfer_run` for every run, in parallel over ``workers`` processes; with
     ``keep``, each run's rows kept in that folder as it is scored, and taken from it on a rerun
     (with ``progress``, how many are taken is said on stderr)."""
-    for name in profiles:
-        load_reality(name)  # a bad name fails before any work
-    kept = 0
+    realities = [load_reality(name) for name in profiles]  # a bad name fails before any work
+    kept, fitted = 0, set()
     for run in runs:
         info = run_info(run)
         run_epsilon(info, epsilon)  # as does a folder that is no run, or a chase given an epsilon
+        for scenario in sorted({str(name).split("#")[0] for name in info["scenarios"]} - fitted):  # as does a profile a map cannot run
+            for reality in realities:
+                World(load_scenario(scenario), reality=reality)  # a latency past the control step, say
+            fitted.add(scenario)
         if keep is not None:
             kept += kept_file(info, profiles, episodes, steps, seed, epsilon, keep).is_file()
     if keep is not None:

@@ -65,6 +65,20 @@ def test_transfer_names_a_bad_profile_and_a_folder_that_is_no_run(tiny_runs, tmp
     assert result.exit_code == 2 and "no built-in reality profile named 'moon'" in result.output
     result = CliRunner().invoke(main, ["transfer", str(tmp_path), "--out", str(tmp_path / "t")])
     assert result.exit_code == 2 and "not a run folder" in result.output
+    late = tmp_path / "late.toml"
+    late.write_text('name = "late"\n[actuation]\nlatency = 0.5\n')
+    result = CliRunner().invoke(main, ["transfer", run, "--profile", str(late), "--out", str(tmp_path / "late")])
+    assert result.exit_code == 2 and "actuation.latency: expected a latency shorter than a control step" in result.output
+    assert "transfer:" not in result.output  # refused before any run is scored
+
+
+def test_transfer_of_one_run_says_why_it_has_no_rank_correlation(tiny_runs, tmp_path):
+    run = str(next(p for p in tiny_runs.iterdir() if p.is_dir()))
+    result = CliRunner().invoke(main, ["transfer", run, "--profile", "robobo_hardware", "--episodes", "1", "--steps", "20",
+                                       "--out", str(tmp_path / "one")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "across runs: none (it needs 3 runs of a task with some spread; the most here: 1)" in result.output
+    assert pd.read_csv(tmp_path / "one" / "transfer_correlation.csv").spearman.isna().all()
 
 
 def test_a_table_is_scored_as_its_protocol_evaluates_it_or_at_the_epsilon_given(tiny_runs, tmp_path):
