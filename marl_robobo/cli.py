@@ -503,7 +503,8 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
     try:
         fake.serve_forever()
     except KeyboardInterrupt:
-        click.echo(f"stopped after {fake.steps} physics steps, {fake.crashes} crashes")
+        captures = f", {len(fake.captured_at)} captures" if {"predator", "prey"} <= set(fake.roles) else ""
+        click.echo(f"stopped after {fake.steps} physics steps, {fake.crashes} crashes{captures}")
     except OSError as err:
         raise click.ClickException(f"cannot serve on {host}:{fake.port} or {fake.video_port}: {err.strerror}") from None
 
