@@ -14,7 +14,8 @@ its own tilt; it prints the food eaten and the median steps to all of it (an epi
 leaves food counts its whole budget) beside the environment's. A predator's table (a
 predator-prey run folder's ``predator_0``) runs ``--episodes`` episodes in ``predator_prey``
 against the scripted prey, on the fake robot and in the environment; it prints how many end in
-a capture and the median steps to it (an episode without one counts its whole budget). A
+a capture and the median steps to it (an episode without one counts its whole budget; one
+on the fake robot ends at its capture, as the environment's does). A
 co-training run folder's pair (``predator_0`` and ``prey_0``) runs in
 ``predator_prey_learning``: in the environment, and on the fake robot as each side, the other
 driven by its table inside the fake. Run: ``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
@@ -80,8 +81,8 @@ def chase(tables: dict[str, QTable], args) -> None:
     print(f"{'environment':>28} {int(env.capture_rate.sum()):>4} of {len(env):<2} {env.time_to_capture.median():>29.0f}")
     for agent, table in tables.items():
         opponents = {name: other for name, other in tables.items() if name != agent}
-        runs = [deployed(table, scenario, args.profile, args.steps, args.speed, seed, agent=agent, opponents=opponents)
-                for seed in range(args.episodes)]  # fmt: skip
+        runs = [deployed(table, scenario, args.profile, args.steps, args.speed, seed, agent=agent, opponents=opponents,
+                         until_capture=True) for seed in range(args.episodes)]  # fmt: skip
         steps = [args.steps if r["steps_to_capture"] is None else r["steps_to_capture"] for r in runs]
         print(f"{'fake robot as ' + agent:>28} {sum(r['steps_to_capture'] is not None for r in runs):>4} of {len(runs):<2} "
               f"{np.median(steps):>29.0f} {np.median([r['latency_ms_p50'] for r in runs]):>15.2f} "

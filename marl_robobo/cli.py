@@ -528,7 +528,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--frame-size", callback=_frame_size, metavar="WxH",
               help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
 @click.option("--agent", help="Which table of a predator-prey run folder to run (predator_0, prey_0, ...). Default: its only one.")
-def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size, agent):
+@click.option("--until-capture", is_flag=True, help="With sim:SCENARIO of a chase, end the run at the fake robot's first capture.")
+def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size, agent,
+           until_capture):  # fmt: skip
     """Run a saved table's policy on a Robobo, with a live display and a log.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train`: obstacle avoidance,
@@ -546,6 +548,14 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     from marl_robobo.sim.camera import CameraMismatch, TiltMismatch
 
     _check_robot(robot, profile, frame_size=frame_size)
+    if until_capture:
+        from marl_robobo.robot.deploy import check_capture, parse_robot
+
+        scenario = parse_robot(robot)[2]
+        try:
+            check_capture(load_scenario(scenario) if scenario else None)
+        except ValueError as err:
+            raise click.BadParameter(str(err), param_hint="--until-capture") from None
     path, agent, others = _deploy_table(table_or_run, agent)
     try:
         table = QTable.load(path)
@@ -572,7 +582,8 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
 
         try:
             summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon, camera_fov=camera_fov,
-                          frame_size=frame_size, camera_tilt=camera_tilt, agent=agent, opponents=opponents)  # fmt: skip
+                          frame_size=frame_size, camera_tilt=camera_tilt, agent=agent, opponents=opponents,
+                          until_capture=until_capture)  # fmt: skip
         except CameraMismatch as err:
             raise click.BadParameter(str(err), param_hint="--camera-tilt" if isinstance(err, TiltMismatch) else "--camera-fov") from None
         except (QTableMismatch, ValueError) as err:

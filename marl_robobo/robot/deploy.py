@@ -115,8 +115,9 @@ class Deployment:
 
     # ------------------------------------------------------------------ the loop
 
-    def run(self, steps: int, display=None) -> None:
-        """Run up to ``steps`` control steps; ``display(deployment, row)`` sees every step."""
+    def run(self, steps: int, display=None, until=None) -> None:
+        """Run up to ``steps`` control steps; ``display(deployment, row)`` sees every step, and
+        ``until()``, after every step, ends the run when it gives a reason (a string)."""
         log = open(self.log_path, "w", newline="") if self.log_path else None
         writer = csv.writer(log) if log else None
         if writer:
@@ -149,6 +150,10 @@ class Deployment:
                     log.flush()
                 if display is not None:
                     display(self, dict(zip(_log_columns(), row)))
+                reason = until() if until is not None else None
+                if reason:
+                    self.stopped_by = reason
+                    return
                 time.sleep(max(0.0, tick + self.limits.period / self.limits.clock - time.monotonic()))
             self.stopped_by = f"finished {steps} steps"
         except KeyboardInterrupt:
@@ -259,11 +264,19 @@ def driven_robot(table, scenario: Scenario, agent: str | None = None) -> int:
     return roles.index(role)
 
 
+def check_capture(scenario: Scenario | None) -> None:
+    """A run can end at a capture only on a fake robot (``scenario``; None: a real robot) in a chase; else a ValueError."""
+    if scenario is None:
+        raise ValueError("ends a run at a fake robot's capture, for --robot sim:SCENARIO: a real robot cannot tell one")
+    if not {"predator", "prey"} <= {spec.role for spec in scenario.robots}:
+        raise ValueError(f"ends a run at a fake robot's capture: {scenario.name} is no chase")
+
+
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
     camera_fov: float | None = None, frame_size: tuple[int, int] | None = None, camera_tilt: float | None = None,
-    agent: str | None = None, opponents: dict | None = None,
+    agent: str | None = None, opponents: dict | None = None, until_capture: bool = False,
 ) -> dict:  # fmt: skip
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
@@ -278,14 +291,18 @@ def deploy(
     simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
     On a fake robot a chase table drives the robot named ``agent`` (or the first of its
     role; :func:`driven_robot`), and ``opponents``, other tables by agent name (a co-training
-    run's), drive the scenario's other learning robots of those names (:func:`fake_opponents`).
-    A robot that cannot be reached raises :class:`RobotLinkError`."""
+    run's), drive the scenario's other learning robots of those names (:func:`fake_opponents`);
+    with ``until_capture`` the run ends at the fake's first capture (a real robot cannot tell
+    one: a ValueError, as is a scenario without a chase). A robot that cannot be reached
+    raises :class:`RobotLinkError`."""
     fake_options = {}
     _, _, scenario = parse_robot(robot)
     if scenario is not None:
         scenario = load_scenario(scenario)
         driven = driven_robot(table, scenario, agent)
         fake_options = {"driven": driven, "tables": fake_opponents(opponents or {}, scenario, driven)}
+    if until_capture:
+        check_capture(scenario)
     with contextlib.ExitStack() as stack:
         address, fake = robot_address(stack, robot, profile, speed, seed, faults, frame_size, camera_fov, **fake_options)
         response = fake.world.scenario.ir.response if fake else "hardware"
@@ -299,7 +316,7 @@ def deploy(
         run = Deployment(controller, link, log_dir / "deploy.csv" if log_dir else None, limits)
         outcome = "finished"
         try:
-            run.run(steps, display)
+            run.run(steps, display, (lambda: "the fake robot's capture" if fake.captured_at else None) if until_capture else None)
         except KeyboardInterrupt:
             outcome = "interrupted"
         except (StaleData, RobotLinkError):

@@ -126,6 +126,10 @@ CASES = [
     ("a fake robot's opponents from a folder of no tables", ["fake-robobo", "--scenario", "predator_prey_learning", "--tables", "dir_protocol"],
      "Invalid value for --tables: dir_protocol holds no predator-prey tables"),
     ("a frame size for a real robot", ["deploy", "forager.json", "--robot", "192.0.2.1", "--frame-size", "480x640"], "--frame-size is for --robot sim:SCENARIO"),
+    ("a real robot run until a capture", ["deploy", "forager.json", "--robot", "192.0.2.1", "--until-capture"],
+     "Invalid value for --until-capture: ends a run at a fake robot's capture, for --robot sim:SCENARIO: a real robot cannot tell one"),
+    ("a run until a capture out of a chase", ["deploy", "forager.json", "--robot", "sim:foraging", "--until-capture"],
+     "Invalid value for --until-capture: ends a run at a fake robot's capture: foraging is no chase"),
     ("a phone narrower than the simulated camera", ["deploy", "forager.json", "--robot", "sim:foraging", "--camera-fov", "50", "--steps", "1"],
      "Invalid value for --camera-fov: a phone camera with a 50 degree horizontal field of view sees less"),
 ]

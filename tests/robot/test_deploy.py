@@ -281,6 +281,24 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
         assert {row["state"] for row in csv.DictReader(f)} <= set(states)
 
 
+def test_deploy_until_capture_ends_at_the_fake_robots_first_capture(tmp_path):
+    """The pursuit table's predator against a prey that stands still (a learning one without a
+    table) catches it within 150 steps from these starts; --until-capture ends the run there."""
+    import json
+
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    pursuit_table(tmp_path, "q_table.json", scenario="predator_prey_learning")
+    result = CliRunner().invoke(main, ["deploy", str(tmp_path / "q_table.json"), "--robot", "sim:predator_prey_learning",
+                                       "--until-capture", "--steps", "400", "--speed", "10", "--log", str(tmp_path / "log")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "log" / "summary.json").read_text())
+    assert summary["stopped_by"] == "the fake robot's capture" and summary["simulated_captures"] == 1, summary
+    assert summary["steps"] < 400 and summary["steps_to_capture"] <= summary["steps"]
+
+
 def robobopy_connect(rob, timeout: float = 10.0) -> None:
     """``rob.connect()``, around robobopy 1.5's race (see :func:`~marl_robobo.robot.real.wait_connected`)."""
     thread = threading.Thread(target=rob.connect, daemon=True)
