@@ -14,11 +14,11 @@ its own tilt; it prints the food eaten and the median steps to all of it (an epi
 leaves food counts its whole budget) beside the environment's. A predator's table (a
 predator-prey run folder's ``predator_0``) runs ``--episodes`` episodes in ``predator_prey``
 against the scripted prey, on the fake robot and in the environment; it prints how many end in
-a capture and the median steps to it (an episode without one counts its whole budget; one
-on the fake robot ends at its capture, as the environment's does). A
-co-training run folder's pair (``predator_0`` and ``prey_0``) runs in
-``predator_prey_learning``: in the environment, and on the fake robot as each side, the other
-driven by its table inside the fake. Run: ``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
+a capture and the median steps to it (an episode without one counts its whole budget; one on
+the fake robot ends at its capture, as the environment's does). A co-training run folder's
+pair (``predator_0`` and ``prey_0``) runs in ``predator_prey_learning``: in the environment,
+and on the fake robot as each side, the other driven by its table inside the fake. Run:
+``python benchmarks/bench_deploy.py RUN_OR_TABLE``.
 """
 
 from __future__ import annotations

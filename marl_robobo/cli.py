@@ -482,9 +482,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
     if tables_run is not None:
         try:
             run_tables = {p.stem[len("q_table_"):]: QTable.load(p) for p in sorted(tables_run.glob("q_table_*.json"))}
-            tables = fake_opponents(run_tables, scenario, driven)
             if not run_tables:
                 raise ValueError(f"{tables_run} holds no predator-prey tables (q_table_<agent>.json)")
+            tables = fake_opponents(run_tables, scenario, driven)
             if not tables:
                 raise ValueError(f"none of {tables_run}'s tables ({', '.join(run_tables)}) is for a learning robot of "
                                  f"{scenario.name} other than the one the client drives")  # fmt: skip
@@ -543,14 +543,13 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     """
     from marl_robobo.learning import QTable, QTableMismatch
     from marl_robobo.robot.controller import TableController
+    from marl_robobo.robot.deploy import check_capture, parse_robot
     from marl_robobo.robot.deploy import deploy as run
     from marl_robobo.robot.real import RobotLinkError
     from marl_robobo.sim.camera import CameraMismatch, TiltMismatch
 
     _check_robot(robot, profile, frame_size=frame_size)
     if until_capture:
-        from marl_robobo.robot.deploy import check_capture, parse_robot
-
         scenario = parse_robot(robot)[2]
         try:
             check_capture(load_scenario(scenario) if scenario else None)

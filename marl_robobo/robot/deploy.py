@@ -269,7 +269,7 @@ def check_capture(scenario: Scenario | None) -> None:
     if scenario is None:
         raise ValueError("ends a run at a fake robot's capture, for --robot sim:SCENARIO: a real robot cannot tell one")
     if not {"predator", "prey"} <= {spec.role for spec in scenario.robots}:
-        raise ValueError(f"ends a run at a fake robot's capture: {scenario.name} is no chase")
+        raise ValueError(f"ends a run at a fake robot's capture: {scenario.name} is not a chase scenario")
 
 
 def deploy(

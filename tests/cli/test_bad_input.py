@@ -129,7 +129,7 @@ CASES = [
     ("a real robot run until a capture", ["deploy", "forager.json", "--robot", "192.0.2.1", "--until-capture"],
      "Invalid value for --until-capture: ends a run at a fake robot's capture, for --robot sim:SCENARIO: a real robot cannot tell one"),
     ("a run until a capture out of a chase", ["deploy", "forager.json", "--robot", "sim:foraging", "--until-capture"],
-     "Invalid value for --until-capture: ends a run at a fake robot's capture: foraging is no chase"),
+     "Invalid value for --until-capture: ends a run at a fake robot's capture: foraging is not a chase scenario"),
     ("a phone narrower than the simulated camera", ["deploy", "forager.json", "--robot", "sim:foraging", "--camera-fov", "50", "--steps", "1"],
      "Invalid value for --camera-fov: a phone camera with a 50 degree horizontal field of view sees less"),
 ]

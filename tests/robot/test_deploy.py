@@ -283,7 +283,8 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
 
 def test_deploy_until_capture_ends_at_the_fake_robots_first_capture(tmp_path):
     """The pursuit table's predator against a prey that stands still (a learning one without a
-    table) catches it within 150 steps from these starts; --until-capture ends the run there."""
+    table) catches it (in 60 to 150 steps in the fake's own loop, seeds 0 to 3); with
+    --until-capture the run ends there."""
     import json
 
     from click.testing import CliRunner
