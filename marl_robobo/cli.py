@@ -503,7 +503,7 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
     try:
         fake.serve_forever()
     except KeyboardInterrupt:
-        captures = f", {len(fake.captured_at)} captures" if {"predator", "prey"} <= set(fake.roles) else ""
+        captures = f", {len(fake.captured_at)} captures" if fake.world.scenario.is_chase else ""
         click.echo(f"stopped after {fake.steps} physics steps, {fake.crashes} crashes{captures}")
     except OSError as err:
         raise click.ClickException(f"cannot serve on {host}:{fake.port} or {fake.video_port}: {err.strerror}") from None

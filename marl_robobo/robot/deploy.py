@@ -268,7 +268,7 @@ def check_capture(scenario: Scenario | None) -> None:
     """A run can end at a capture only on a fake robot (``scenario``; None: a real robot) in a chase; else a ValueError."""
     if scenario is None:
         raise ValueError("ends a run at a fake robot's capture, for --robot sim:SCENARIO: a real robot cannot tell one")
-    if not {"predator", "prey"} <= {spec.role for spec in scenario.robots}:
+    if not scenario.is_chase:
         raise ValueError(f"ends a run at a fake robot's capture: {scenario.name} is not a chase scenario")
 
 
@@ -331,7 +331,7 @@ def deploy(
                            last_wheel_command=list(fake.commands[-1][1:3]) if fake.commands else None)  # fmt: skip
             if len(fake.world.food_positions):
                 summary.update(food_summary(fake, limits.period))
-            if {"predator", "prey"} <= set(fake.roles):
+            if fake.world.scenario.is_chase:
                 summary.update(chase_summary(fake, limits.period), simulated_robot=fake.world.robots[fake.index].name,
                                opponent_tables=sorted(fake_options["tables"]))  # fmt: skip
             if fake.dropped_at is not None and fake.stopped_at is not None and fake.at_rest:

@@ -290,6 +290,11 @@ class Scenario:
     generator: GeneratorSpec | None = None  # a fresh procedural map at every reset, added to the fixed obstacles
     source: str = field(default="<memory>", compare=False)
 
+    @property
+    def is_chase(self) -> bool:
+        """Whether a predator and a prey are among its robots."""
+        return {"predator", "prey"} <= {robot.role for robot in self.robots}
+
 
 # --------------------------------------------------------------------------- parsing
 
