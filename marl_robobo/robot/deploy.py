@@ -210,20 +210,21 @@ def parse_robot(robot: str) -> tuple[str, int | None, str | None]:
 
 def robot_address(
     stack: contextlib.ExitStack, robot: str, profile: str = "robobo_hardware", speed: float = 1.0, seed: int = 0,
-    faults=None, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None, **fake_options,
+    faults=None, frame_size: tuple[int, int] | None = None, fov_deg: float | None = None, loaded: Scenario | None = None,
+    **fake_options,
 ) -> tuple[tuple[str, int], FakeRobobo | None]:
     """The (host, robot id) of ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO``), and for
-    ``sim:`` the fake Robobo started for it in ``stack`` (under ``profile`` at ``speed``, with
-    ``faults``, sending frames of ``frame_size`` at ``fov_deg``, and ``fake_options``, such as
-    the robot it drives; None for a real robot). ``frame_size`` with a real robot is an error:
-    it sends its own."""
+    ``sim:`` the fake Robobo started for it in ``stack`` (in SCENARIO, or ``loaded`` where the
+    caller has loaded it, under ``profile`` at ``speed``, with ``faults``, sending frames of
+    ``frame_size`` at ``fov_deg``, and ``fake_options``, such as the robot it drives; None for a
+    real robot). ``frame_size`` with a real robot is an error: it sends its own."""
     host, robot_id, scenario = parse_robot(robot)
     if host != "sim":
         if frame_size is not None:
             raise ValueError("frame_size is the size of a fake robot's frames (sim:SCENARIO); a real robot sends its own")
         return (host, robot_id), None
     robot_id = free_robot_id()
-    fake = stack.enter_context(FakeRobobo(scenario, profile, robot_id=robot_id, speed=speed, seed=seed, faults=faults or Faults(),
+    fake = stack.enter_context(FakeRobobo(loaded or scenario, profile, robot_id=robot_id, speed=speed, seed=seed, faults=faults or Faults(),
                                           frame_size=frame_size, fov_deg=fov_deg, **fake_options))  # fmt: skip
     return ("127.0.0.1", robot_id), fake
 
@@ -300,7 +301,7 @@ def deploy(
     if scenario is not None:
         scenario = load_scenario(scenario)
         driven = driven_robot(table, scenario, agent)
-        fake_options = {"driven": driven, "tables": fake_opponents(opponents or {}, scenario, driven)}
+        fake_options = {"loaded": scenario, "driven": driven, "tables": fake_opponents(opponents or {}, scenario, driven)}
     if until_capture:
         check_capture(scenario)
     with contextlib.ExitStack() as stack:
