@@ -230,8 +230,9 @@ def robot_address(
 
 
 def _steps_from_first_move(fake: FakeRobobo, at: float | None, period: float) -> float | None:
-    """Control steps of ``period`` s from a fake robot's first wheel command to the simulated time ``at`` (None: not yet)."""
-    return None if at is None or fake.first_move_at is None else (at - fake.first_move_at) / period
+    """Control steps of ``period`` s from a fake robot's first wheel command to the simulated
+    time ``at`` (None: not yet), to a hundredth (the times are sums of physics substeps)."""
+    return None if at is None or fake.first_move_at is None else round((at - fake.first_move_at) / period, 2)
 
 
 def food_summary(fake: FakeRobobo, period: float) -> dict:

@@ -8,8 +8,10 @@ eight), WHEELS statuses, and the JPEG video stream after START-STREAM. A world u
 profile (``robobo_hardware`` by default) drives it, on a real-time clock or ``speed`` times
 faster. The profile's timing and reporting fields (latency, jitter, blocking moves, IR band and
 status period, frame delay, JPEG) are left out there: the server's own clock, the link and the
-protocol provide them. With ``frame_size`` or ``fov_deg`` the frames are the phone's own shape
-(a Robobo's are 480 x 640 portrait) and field of view, a true pinhole's as a phone's are
+protocol provide them for the robot the wire drives (the other robots of a chase read their
+IR through the profile's reporting, as in the environment). With ``frame_size`` or
+``fov_deg`` the frames are the phone's own shape (a Robobo's are 480 x 640 portrait) and
+field of view, a true pinhole's as a phone's are
 (:class:`~marl_robobo.sim.camera.PhoneCamera`: a phone that looks down shows the floor
 narrower than the simulated camera does), with the profile's colours, tilt, blur and pixel
 noise, each scaled to the frame: the noise, given per simulated pixel, is that many times
@@ -51,7 +53,7 @@ from marl_robobo.robot import wire
 from marl_robobo.robot.controller import TableController
 from marl_robobo.sim import BlobDetector, World, load_scenario
 from marl_robobo.sim.camera import PhoneCamera
-from marl_robobo.sim.reality import NoiseBank, load_reality
+from marl_robobo.sim.reality import IRReporting, NoiseBank, load_reality
 from marl_robobo.sim.scenario import Scenario
 from marl_robobo.tasks.controllers import scripted
 from marl_robobo.tasks.predator_prey import Chase
@@ -156,6 +158,7 @@ class FakeRobobo:
         self.index = self.world.robot(driven).index  # the robot the wire drives
         self.roles = [spec.role for spec in scenario.robots]  # each robot's: "agent", "predator" or "prey"
         self._others = self._other_robots(tables or {}, seed)
+        self._others_ir = IRReporting(self.profile.ir.band, self.profile.ir.status_period)  # what the others read
         self._rng = np.random.default_rng((seed, 1))  # the scripted robots' own draws
         self._phone = self._phone_camera(frame_size, fov_deg)
         self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps
@@ -400,8 +403,11 @@ class FakeRobobo:
         return others
 
     def _drive_others(self) -> None:
-        """One control step of the other robots, on what each senses now, as the environment drives them."""
-        readings, frames = self.world.ir().readings, self.world.camera_frames()
+        """One control step of the other robots, on what each senses now (its IR as the robot
+        reports it), as the environment drives them."""
+        readings, frames = self.world.ir().readings.copy(), self.world.camera_frames()  # the reporting keeps what it holds
+        if self._others_ir:
+            readings = self._others_ir.report(readings, self.world.time)
         for i, driver in self._others.items():
             if i in self._caught:
                 commands = (0, 0)

@@ -355,6 +355,32 @@ def _hold_moved(values, held, band):
                 held[i, j] = values[i, j]
 
 
+class IRReporting:
+    """The robot's IR reporting: a status every ``status_period`` s (0: at every reading), in
+    which each sensor's reported value takes its sensed value only when that moved by more than
+    ``band`` units since it was last reported; the first status reports every reading."""
+
+    def __init__(self, band: float, status_period: float):
+        self.band, self.status_period = band, status_period
+        self._held: np.ndarray | None = None
+        self._next_status = 0.0
+
+    def __bool__(self) -> bool:
+        return bool(self.band or self.status_period)
+
+    def report(self, values: np.ndarray, time: float) -> np.ndarray:
+        """What the robots report at ``time`` (s), from what their sensors sense then (an
+        ``(N, 8)`` array, which the reporting keeps where it reports it)."""
+        status = time + 1e-9 >= self._next_status
+        if self._held is None:
+            self._held = values
+        elif status:
+            _hold_moved(values, self._held, self.band)
+        if self.status_period and status:
+            self._next_status = (math.floor(time / self.status_period + 1e-9) + 1) * self.status_period
+        return self._held.copy()
+
+
 class RealityEpisode:
     """A profile brought to one episode of a world: the per-episode draws (sensor gains,
     offsets, dead sensors) and the state the robot's reporting keeps (held IR readings, the
@@ -375,8 +401,7 @@ class RealityEpisode:
         self._any_stuck = bool(self.stuck.any())
         self._no_normals = np.zeros((1, *shape))  # stands in for draws a profile does not make
         self._first_ir: np.ndarray | None = None
-        self._held_ir: np.ndarray | None = None
-        self._next_status = 0.0
+        self._reporting = IRReporting(ir.band, ir.status_period)
         self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
         self._delivered: list[np.ndarray | None] = [None] * n_robots
         self._noise = NoiseBank(profile.camera.pixel_noise, rng)  # the episode's noise frames
@@ -406,15 +431,7 @@ class RealityEpisode:
             readings, nearest, self.ir_gain, self.ir_offset, normals, ir.noise_near, ir.noise_far, ir.noise_abs,
             self.ir_range, self.dead, self.stuck, self._any_stuck, first, first_set, self.max_reading, ir.integer, values,
         )  # fmt: skip
-        if not (ir.band or ir.status_period):
-            return values
-        if self._held_ir is None:  # the first status reports every reading
-            self._held_ir = values
-        elif time + 1e-9 >= self._next_status:
-            _hold_moved(values, self._held_ir, ir.band)
-        if ir.status_period and time + 1e-9 >= self._next_status:
-            self._next_status = (math.floor(time / ir.status_period + 1e-9) + 1) * ir.status_period
-        return self._held_ir.copy()
+        return self._reporting.report(values, time) if self._reporting else values
 
     # ------------------------------------------------------------------ camera
 

@@ -201,7 +201,7 @@ def test_the_fake_robots_scripted_prey_runs_until_the_robot_catches_it():
     fake.world.robots[0].body.position = (x + 0.1, y)  # the predator's body against the prey's
     fake._step(dt)
     assert len(fake.captured_at) == 1
-    assert chase_summary(fake, period) == {"simulated_captures": 1, "steps_to_capture": pytest.approx(dt / period)}
+    assert chase_summary(fake, period) == {"simulated_captures": 1, "steps_to_capture": pytest.approx(dt / period, abs=0.005)}
     fake.world.robots[0].body.position = (x + 1.0, y)  # out of reach again
     for _ in range(2 * substeps):
         fake._step(dt)
@@ -238,6 +238,32 @@ def test_the_fake_drives_the_robot_it_is_told_and_a_table_drives_a_learning_oppo
         FakeRobobo("predator_prey_learning", tables={"predator_0": predator})
     with pytest.raises(ValueError, match="is for 'predator_prey.predator'; prey_0 is a prey"):
         FakeRobobo("predator_prey_learning", tables={"prey_0": predator})
+
+
+def test_the_fakes_other_robots_read_their_ir_as_the_robot_reports_it():
+    """A table-driven opponent reads its IR as the environment's robots do under the profile:
+    each sensor's reading holds until what it senses moves by more than the 15-unit band, and
+    the sensed readings (noisy, so they move by a unit or two every step) would not."""
+    fake = FakeRobobo("predator_prey_learning", seed=0, driven="prey_0", tables={"predator_0": pursuit_table()})
+    dt, substeps = fake.world.scenario.physics.dt, fake.world.scenario.physics.substeps
+    controller, read, sensed = fake._others[0], [], []
+    decide = controller.decide
+
+    def reading(readings, frame=None):  # what the table-driven predator reads, its own decision still made
+        read.append(np.array(readings, dtype=float))
+        sensed.append(fake.world.ir().readings[0].copy())
+        return decide(readings, frame)
+
+    controller.decide = reading
+    for _ in range(100 * substeps):
+        fake._step(dt)
+    read, sensed = np.array(read), np.array(sensed)
+    assert len(read) == 100
+    moves = np.abs(np.diff(read, axis=0))
+    assert ((moves == 0) | (moves > 15)).all()  # a reading holds, or it jumps past the band
+    assert (np.abs(read - sensed) <= 15).all()  # and never lags what is sensed by more than the band
+    small = np.abs(np.diff(sensed, axis=0))
+    assert ((small > 0) & (small <= 15)).mean() > 0.2  # the sensed readings move within the band all the time
 
 
 def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path):
@@ -449,7 +475,7 @@ def test_the_fake_robot_counts_the_food_it_eats_from_its_first_wheel_command():
         if eaten < 7:
             assert food_summary(fake, period)["steps_to_all_food"] is None
     assert food_summary(fake, period) == {"simulated_food_eaten": 7, "simulated_food": 7,
-                                           "steps_to_all_food": pytest.approx(7 * dt / period)}  # fmt: skip
+                                           "steps_to_all_food": pytest.approx(7 * dt / period, abs=0.005)}  # fmt: skip
 
 
 def test_the_fake_robot_at_rest_stays_where_it_is(fake_factory):
