@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -305,6 +306,42 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
     assert summary["simulated_robot"] == "prey_0" and summary["opponent_tables"] == ["predator_0"]
     with open(tmp_path / "log" / "deploy.csv") as f:
         assert {row["state"] for row in csv.DictReader(f)} <= set(states)
+
+
+def test_a_two_against_two_co_training_runs_tables_drive_the_fake_robot_and_its_opponents(tmp_path):
+    """Co-training on predator_prey_2v2 (two predators, a learning prey and a scripted one)
+    saves a table per learning robot; deployed as the second predator on the fake robot, the
+    run's other tables drive the first predator and the learning prey inside it, and both
+    move."""
+    import json
+
+    from click.testing import CliRunner
+
+    from marl_robobo.cli import main
+
+    protocol = tmp_path / "cotrain_2v2.toml"
+    text = (Path(__file__).parents[2] / "scenarios" / "protocols" / "predator_prey_cotrain.toml").read_text()
+    protocol.write_text(text.replace('"predator_prey_cotrain"', '"cotrain_2v2"').replace("predator_prey_learning", "predator_prey_2v2"))
+    result = CliRunner().invoke(main, ["train", str(protocol), "--epochs", "2", "--steps", "50", "--no-evaluate", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    run = tmp_path / "cotrain_2v2__seed0"
+    assert sorted(p.name for p in run.glob("q_table_*.json")) == [f"q_table_{a}.json" for a in ("predator_0", "predator_1", "prey_0")]
+    log = tmp_path / "log"
+    result = CliRunner().invoke(main, ["deploy", str(run), "--agent", "predator_1", "--robot", "sim:predator_prey_2v2",
+                                       "--steps", "40", "--speed", "10", "--log", str(log)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    summary = json.loads((log / "summary.json").read_text())
+    assert summary["simulated_robot"] == "predator_1" and summary["opponent_tables"] == ["predator_0", "prey_0"], summary
+    with open(log / "deploy.csv") as f:
+        assert {row["state"] for row in csv.DictReader(f)} <= set(PREDATOR_STATES)
+    tables = {a: QTable.load(run / f"q_table_{a}.json") for a in ("predator_0", "prey_0")}
+    fake = FakeRobobo("predator_prey_2v2", seed=0, driven="predator_1", tables=tables)
+    dt, substeps = fake.world.scenario.physics.dt, fake.world.scenario.physics.substeps
+    start = fake.world.poses.copy()
+    for _ in range(20 * substeps):
+        fake._step(dt)
+    moved = np.linalg.norm(fake.world.poses[:, :2] - start[:, :2], axis=1)
+    assert moved[0] > 0.05 and moved[2] > 0.05 and moved[1] < 1e-6, moved  # the tables drive; the wire sent nothing
 
 
 def test_deploy_until_capture_ends_at_the_fake_robots_first_capture(tmp_path):
