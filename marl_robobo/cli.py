@@ -531,7 +531,7 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--until-capture", is_flag=True, help="With sim:SCENARIO of a chase, end the run at the fake robot's first capture.")
 def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size, agent,
            until_capture):  # fmt: skip
-    """Run a saved table's policy on a Robobo, with a live display and a log.
+    """Run a saved table's policy on a Robobo, with a live display, a log and its figure.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train`: obstacle avoidance,
     foraging, or one robot's side of predator-prey (a predator's table, or a learning prey's:
@@ -592,6 +592,8 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
         except RobotLinkError as err:
             raise click.ClickException(str(err)) from None
     click.echo("\n".join(f"{k}: {v}" for k, v in summary.items()))
+    if log_dir:
+        click.echo(f"wrote {log_dir / 'deploy.csv'}, summary.json and the figure deploy.png")
     code = {"finished": 0, "interrupted": 130, "stopped": 1}[summary["outcome"]]
     if code:
         raise SystemExit(code)

@@ -283,10 +283,10 @@ def deploy(
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
     the summary, its ``outcome`` ``"finished"``, ``"interrupted"`` (Ctrl-C) or ``"stopped"``
-    (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv`` and
-    ``summary.json`` into ``log_dir``. The readings are taken to follow the hardware IR curve,
-    or the fake robot's. With ``epsilon``, a uniformly random action instead of the greedy one
-    at that share of the steps. ``camera_fov`` is the phone's horizontal field of view in
+    (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv``,
+    ``summary.json`` and their figure ``deploy.png`` into ``log_dir``. The readings are taken
+    to follow the hardware IR curve, or the fake robot's. With ``epsilon``, a uniformly random
+    action instead of the greedy one at that share of the steps. ``camera_fov`` is the phone's horizontal field of view in
     degrees (None: the simulated camera's) and ``camera_tilt`` how far it looks down, in
     degrees (None: as the simulated camera does); its frames are brought to the simulated
     camera's size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
@@ -341,4 +341,17 @@ def deploy(
                 summary["link_lost_to_wheels_still_s"] = max(0.0, fake.stopped_at - fake.dropped_at)
     if log_dir:
         (log_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        _save_log_figure(log_dir, summary, limits, controller)
     return summary
+
+
+def _save_log_figure(log_dir: Path, summary: dict, limits: Limits, controller: TableController) -> Path:
+    """``deploy.png`` beside the log: :func:`~marl_robobo.analysis.deploy.plot_deploy`, with the
+    table's states and the ages that stop a run (an IR status may be long in coming: its limit
+    is left off)."""
+    from marl_robobo.analysis.deploy import load_deploy_log, plot_deploy
+    from marl_robobo.analysis.plots import save_figure
+
+    ages = {"link_age": limits.max_link_age, **({"frame_age": limits.max_frame_age} if controller.needs_camera else {})}
+    figure = plot_deploy(load_deploy_log(log_dir)[0], summary, ages, list(controller.table.states))
+    return save_figure(figure, log_dir / "deploy.png")

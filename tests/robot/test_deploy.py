@@ -578,6 +578,39 @@ def test_a_deployed_table_avoids_obstacles_for_300_steps(fake_factory, tmp_path)
     assert len(rows) == 300 and rows[-1]["step"] == "299" and {"state", "action", "ir_age", "latency_ms"} <= set(rows[0])
 
 
+def test_a_deploy_log_is_drawn_as_a_figure_at_the_end_and_from_a_run_cut_off(tmp_path):
+    """deploy writes deploy.png beside its log: the readings, the table's states in its order
+    (those never seen kept), the wheel commands and the data ages with the limits that stop a
+    run; a log cut off before its summary loads and draws too, and a folder without a log is a
+    clear error."""
+    import matplotlib.pyplot as plt
+
+    from marl_robobo.analysis.deploy import load_deploy_log, plot_deploy
+    from marl_robobo.robot.deploy import deploy
+
+    log = tmp_path / "log"
+    summary = deploy(turn_away_table(tmp_path), "sim:oa_obstacles", 30, log, speed=10.0)
+    image = cv2.imread(str(log / "deploy.png"))
+    assert image is not None and image.shape[0] > 500 and image.shape[1] > 500
+    table, saved = load_deploy_log(log)
+    assert len(table) == 30 and saved == summary
+    fig = plot_deploy(table, saved, {"link_age": 0.5}, list(OA_STATES))
+    ir, seen, wheels, ages, latency = fig.axes
+    assert [t.get_text() for t in seen.get_yticklabels()] == list(OA_STATES)
+    assert sum(len(c.get_offsets()) for c in seen.collections) == 30  # a point per step, in its action's colour
+    assert len(ir.get_lines()) == 8 and [line.get_label() for line in wheels.get_lines()][:2] == ["left", "right"]
+    assert any(list(line.get_ydata()) == [0.5, 0.5] for line in ages.get_lines())  # the link's limit, dashed
+    assert "finished" in fig._suptitle.get_text() and "crash" in fig._suptitle.get_text()
+    (log / "summary.json").unlink()
+    (log / "deploy.csv").write_text("".join((log / "deploy.csv").read_text().splitlines(keepends=True)[:11]))
+    table, saved = load_deploy_log(log)
+    assert len(table) == 10 and saved == {}
+    assert plot_deploy(table).axes[0].get_lines()[0].get_xdata().tolist() == list(range(10))
+    with pytest.raises(FileNotFoundError, match="no deploy.csv in"):
+        load_deploy_log(tmp_path)
+    plt.close("all")
+
+
 def test_a_dropped_link_stops_the_wheels_with_a_clear_error_and_keeps_the_log(fake_factory, tmp_path):
     fake = fake_factory()
     robot = connect(fake)
@@ -686,6 +719,7 @@ def test_sigint_stops_the_motors(tmp_path):
             process.kill()
     assert process.returncode == 130, err
     assert "interrupted (Ctrl-C): wheels stopped" in out and "last_wheel_command: [0, 0]" in out
+    assert cv2.imread(str(tmp_path / "log" / "deploy.png")) is not None  # the interrupted run's figure, drawn after the stop
 
 
 def test_fake_robobo_names_a_port_in_use(fake_factory):
