@@ -529,8 +529,9 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
               help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
 @click.option("--agent", help="Which table of a predator-prey run folder to run (predator_0, prey_0, ...). Default: its only one.")
 @click.option("--until-capture", is_flag=True, help="With sim:SCENARIO of a chase, end the run at the fake robot's first capture.")
+@click.option("--overwrite", is_flag=True, help="Replace the deploy log that --log holds already.")
 def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size, agent,
-           until_capture):  # fmt: skip
+           until_capture, overwrite):  # fmt: skip
     """Run a saved table's policy on a Robobo, with a live display, a log and its figure.
 
     TABLE_OR_RUN is a q_table.json or a run folder of `marl-robobo train`: obstacle avoidance,
@@ -543,11 +544,15 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
     """
     from marl_robobo.learning import QTable, QTableMismatch
     from marl_robobo.robot.controller import TableController
-    from marl_robobo.robot.deploy import check_capture, parse_robot
+    from marl_robobo.robot.deploy import check_capture, check_log_dir, parse_robot
     from marl_robobo.robot.deploy import deploy as run
     from marl_robobo.robot.real import RobotLinkError
     from marl_robobo.sim.camera import CameraMismatch, TiltMismatch
 
+    try:
+        check_log_dir(log_dir, overwrite)
+    except FileExistsError as err:
+        raise click.BadParameter(f"{err} (--overwrite)", param_hint="--log") from None
     _check_robot(robot, profile, frame_size=frame_size)
     if until_capture:
         scenario = parse_robot(robot)[2]
@@ -582,7 +587,7 @@ def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, c
         try:
             summary = run(table, robot, steps, log_dir, profile, speed, seed, display, epsilon=epsilon, camera_fov=camera_fov,
                           frame_size=frame_size, camera_tilt=camera_tilt, agent=agent, opponents=opponents,
-                          until_capture=until_capture)  # fmt: skip
+                          until_capture=until_capture, overwrite=overwrite)  # fmt: skip
         except CameraMismatch as err:
             raise click.BadParameter(str(err), param_hint="--camera-tilt" if isinstance(err, TiltMismatch) else "--camera-fov") from None
         except (QTableMismatch, ValueError) as err:

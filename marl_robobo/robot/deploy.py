@@ -274,17 +274,25 @@ def check_capture(scenario: Scenario | None) -> None:
         raise ValueError(f"ends a run at a fake robot's capture: {scenario.name} is not a chase scenario")
 
 
+def check_log_dir(log_dir: Path | None, overwrite: bool = False) -> None:
+    """A deploy log goes to a folder without one, unless told to ``overwrite`` it (a run on a
+    robot cannot be run again as it was): else a FileExistsError."""
+    if log_dir is not None and not overwrite and (Path(log_dir) / "deploy.csv").exists():
+        raise FileExistsError(f"{log_dir} already holds a deploy log (deploy.csv): give another folder, or overwrite it")
+
+
 def deploy(
     table, robot: str, steps: int, log_dir: Path | None = None, profile: str = "robobo_hardware", speed: float = 1.0,
     seed: int = 0, display=None, faults=None, limits: Limits | None = None, epsilon: float = 0.0,
     camera_fov: float | None = None, frame_size: tuple[int, int] | None = None, camera_tilt: float | None = None,
-    agent: str | None = None, opponents: dict | None = None, until_capture: bool = False,
+    agent: str | None = None, opponents: dict | None = None, until_capture: bool = False, overwrite: bool = False,
 ) -> dict:  # fmt: skip
     """Run a table's greedy policy on ``robot`` (``HOST[:ROBOT_ID]``, or ``sim:SCENARIO`` for a
     fake Robobo started here under ``profile`` at ``speed``) for up to ``steps`` steps; returns
     the summary, its ``outcome`` ``"finished"``, ``"interrupted"`` (Ctrl-C) or ``"stopped"``
     (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv``,
-    ``summary.json`` and their figure ``deploy.png`` into ``log_dir``. The readings are taken
+    ``summary.json`` and their figure ``deploy.png`` into ``log_dir`` (one that holds a log
+    already is a FileExistsError, unless ``overwrite``). The readings are taken
     to follow the hardware IR curve, or the fake robot's. With ``epsilon``, a uniformly random
     action instead of the greedy one at that share of the steps. ``camera_fov`` is the phone's horizontal field of view in
     degrees (None: the simulated camera's) and ``camera_tilt`` how far it looks down, in
@@ -297,6 +305,7 @@ def deploy(
     with ``until_capture`` the run ends at the fake's first capture (a real robot cannot tell
     one: a ValueError, as is a scenario without a chase). A robot that cannot be reached
     raises :class:`RobotLinkError`."""
+    check_log_dir(log_dir, overwrite)
     fake_options = {}
     _, _, scenario = parse_robot(robot)
     if scenario is not None:

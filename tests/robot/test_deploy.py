@@ -285,7 +285,8 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
     task, states = prey.agent_table_labels("prey_0")
     QTable(task, states, [a.name for a in prey.task.actions], metadata={"env": {"scenario": "predator_prey_learning"}}).save(
         run / "q_table_prey_0.json")  # fmt: skip
-    base = ["deploy", str(run), "--robot", "sim:predator_prey", "--steps", "60", "--speed", "10", "--log", str(tmp_path / "log")]
+    base = ["deploy", str(run), "--robot", "sim:predator_prey", "--steps", "60", "--speed", "10", "--log", str(tmp_path / "log"),
+            "--overwrite"]  # fmt: skip
     result = CliRunner().invoke(main, base)
     assert result.exit_code == 2 and "--agent" in result.output and "predator_0, prey_0" in result.output, result.output
     result = CliRunner().invoke(main, [*base, "--agent", "prey_1"])
@@ -537,7 +538,7 @@ def test_deploy_on_a_fake_phones_frames_runs_from_the_command_line(tmp_path):
     values[:, [a.name for a in env.task.actions].index("up_left")] = 1.0  # circles: food comes into view
     QTable("foraging", env.task.states, [a.name for a in env.task.actions], values).save(tmp_path / "q_table.json")
     command = ["deploy", str(tmp_path / "q_table.json"), "--robot", "sim:foraging", "--frame-size", "480x640", "--camera-fov", "80",
-               "--steps", "40", "--speed", "10", "--log", str(tmp_path / "log")]  # fmt: skip
+               "--steps", "40", "--speed", "10", "--log", str(tmp_path / "log"), "--overwrite"]  # fmt: skip
     result = CliRunner().invoke(main, command)
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "log" / "summary.json").read_text())
@@ -744,7 +745,7 @@ def test_a_run_is_deployed_as_its_protocol_evaluates_it_unless_told_an_epsilon(t
     log = tmp_path / "log"
     command = ["deploy", str(tmp_path), "--robot", "sim:oa_walls", "--steps", "60", "--speed", "20", "--log", str(log)]
     runs = {}
-    for name, extra in {"protocol's": [], "greedy": ["--epsilon", "0"]}.items():
+    for name, extra in {"protocol's": [], "greedy": ["--epsilon", "0", "--overwrite"]}.items():
         result = CliRunner().invoke(main, [*command, *extra])
         assert result.exit_code == 0, result.output
         runs[name] = (result.output, json.loads((log / "summary.json").read_text()))
@@ -756,3 +757,7 @@ def test_a_run_is_deployed_as_its_protocol_evaluates_it_unless_told_an_epsilon(t
     # The turn-away table drives forwards in the open; dithering at 0.9 of the steps seldom does.
     forwards = {name: summary["actions"].get("forwards", 0) / summary["steps"] for name, summary in (("greedy", greedy), ("dithering", dithering))}
     assert forwards["greedy"] > forwards["dithering"] + 0.15, forwards
+    # A folder that holds a log keeps it: another run there is refused, before anything starts.
+    result = CliRunner().invoke(main, command)
+    assert result.exit_code == 2 and "--log" in result.output and "already holds a deploy log" in result.output, result.output
+    assert json.loads((log / "summary.json").read_text()) == greedy
