@@ -528,7 +528,8 @@ def fake_robobo(scenario, profile, host, port, robot_id, speed, seed, drop_after
 @click.option("--frame-size", callback=_frame_size, metavar="WxH",
               help="With sim:SCENARIO, the fake robot sends frames of this size, as a phone does (a Robobo: 480x640).")  # fmt: skip
 @click.option("--agent", help="Which table of a predator-prey run folder to run (predator_0, prey_0, ...). Default: its only one.")
-@click.option("--until-capture", is_flag=True, help="With sim:SCENARIO of a chase, end the run at the fake robot's first capture.")
+@click.option("--until-capture", is_flag=True, help="With sim:SCENARIO of a chase, end the run where the environment ends the "
+              "robot's episode: a prey's at its capture, a predator's once every prey is caught.")  # fmt: skip
 @click.option("--overwrite", is_flag=True, help="Replace the deploy log that --log holds already.")
 def deploy(table_or_run, robot, steps, log_dir, profile, speed, seed, epsilon, camera_fov, camera_tilt, frame_size, agent,
            until_capture, overwrite):  # fmt: skip

@@ -302,8 +302,9 @@ def deploy(
     On a fake robot a chase table drives the robot named ``agent`` (or the first of its
     role; :func:`driven_robot`), and ``opponents``, other tables by agent name (a co-training
     run's), drive the scenario's other learning robots of those names (:func:`fake_opponents`);
-    with ``until_capture`` the run ends at the fake's first capture (a real robot cannot tell
-    one: a ValueError, as is a scenario without a chase). A robot that cannot be reached
+    with ``until_capture`` the run ends where the environment ends the driven robot's episode
+    (:meth:`FakeRobobo.chase_end`: a prey's at its capture, a predator's once every prey is
+    caught; a real robot cannot tell one: a ValueError, as is a scenario without a chase). A robot that cannot be reached
     raises :class:`RobotLinkError`."""
     check_log_dir(log_dir, overwrite)
     fake_options = {}
@@ -327,7 +328,7 @@ def deploy(
         run = Deployment(controller, link, log_dir / "deploy.csv" if log_dir else None, limits)
         outcome = "finished"
         try:
-            run.run(steps, display, (lambda: "the fake robot's capture" if fake.captured_at else None) if until_capture else None)
+            run.run(steps, display, fake.chase_end if until_capture else None)
         except KeyboardInterrupt:
             outcome = "interrupted"
         except (StaleData, RobotLinkError):

@@ -436,6 +436,14 @@ class FakeRobobo:
             if prey in self._others:
                 self.world.set_wheels(prey, 0, 0)
 
+    def chase_end(self) -> str | None:
+        """Why the environment would have ended the driven robot's episode of the chase by now
+        (None: it would not have): a prey's at its capture, a predator's once every prey is caught."""
+        if self.roles[self.index] == "prey":
+            return "the fake robot was caught" if self.index in self._caught else None
+        prey = {i for i, role in enumerate(self.roles) if role == "prey"}
+        return "every prey caught" if prey and prey <= self._caught else None
+
     def _step(self, dt: float) -> None:
         left, right, until = self._command
         if (left or right) and self.world.time >= until:

@@ -345,6 +345,28 @@ def test_a_two_against_two_co_training_runs_tables_drive_the_fake_robot_and_its_
     assert moved[0] > 0.05 and moved[2] > 0.05 and moved[1] < 1e-6, moved  # the tables drive; the wire sent nothing
 
 
+def test_a_chase_on_the_fake_ends_where_the_environment_ends_the_driven_robots_episode():
+    """With two prey, a predator's chase ends once both are caught, not at its first capture; a
+    prey's ends when it is caught, whoever catches it."""
+
+    def touch(fake, a, b):  # robot a's body against robot b's, one substep
+        x, y = fake.world.robots[b].body.position
+        fake.world.robots[a].body.position = (x + 0.1, y)
+        fake._step(fake.world.scenario.physics.dt)
+
+    fake = FakeRobobo("predator_prey_2v2", seed=0, driven="predator_1")
+    assert fake.chase_end() is None
+    touch(fake, 1, 2)
+    assert len(fake.captured_at) == 1 and fake.chase_end() is None  # prey_1 still runs
+    touch(fake, 1, 3)
+    assert len(fake.captured_at) == 2 and fake.chase_end() == "every prey caught"
+    fake = FakeRobobo("predator_prey_2v2", seed=0, driven="prey_0")
+    touch(fake, 0, 3)  # the other prey caught
+    assert fake.chase_end() is None and not fake.captured_at
+    touch(fake, 1, 2)
+    assert fake.chase_end() == "the fake robot was caught" and len(fake.captured_at) == 1
+
+
 def test_deploy_until_capture_ends_at_the_fake_robots_first_capture(tmp_path):
     """The pursuit table's predator against a prey that stands still (a learning one without a
     table) catches it (in 60 to 150 steps in the fake's own loop, seeds 0 to 3); with
@@ -360,7 +382,7 @@ def test_deploy_until_capture_ends_at_the_fake_robots_first_capture(tmp_path):
                                        "--until-capture", "--steps", "400", "--speed", "10", "--log", str(tmp_path / "log")])  # fmt: skip
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "log" / "summary.json").read_text())
-    assert summary["stopped_by"] == "the fake robot's capture" and summary["simulated_captures"] == 1, summary
+    assert summary["stopped_by"] == "every prey caught" and summary["simulated_captures"] == 1, summary
     assert summary["steps"] < 400 and summary["steps_to_capture"] is not None  # (in the fake's time, which a busy loop lags)
 
 
