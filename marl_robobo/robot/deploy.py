@@ -292,20 +292,20 @@ def deploy(
     the summary, its ``outcome`` ``"finished"``, ``"interrupted"`` (Ctrl-C) or ``"stopped"``
     (stale data or a failed link, the reason in ``stopped_by``). Writes ``deploy.csv``,
     ``summary.json`` and their figure ``deploy.png`` into ``log_dir`` (one that holds a log
-    already is a FileExistsError, unless ``overwrite``). The readings are taken
-    to follow the hardware IR curve, or the fake robot's. With ``epsilon``, a uniformly random
-    action instead of the greedy one at that share of the steps. ``camera_fov`` is the phone's horizontal field of view in
-    degrees (None: the simulated camera's) and ``camera_tilt`` how far it looks down, in
-    degrees (None: as the simulated camera does); its frames are brought to the simulated
-    camera's size and view. A fake robot sends frames of ``frame_size`` (width, height; None: the
-    simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
-    On a fake robot a chase table drives the robot named ``agent`` (or the first of its
-    role; :func:`driven_robot`), and ``opponents``, other tables by agent name (a co-training
-    run's), drive the scenario's other learning robots of those names (:func:`fake_opponents`);
-    with ``until_capture`` the run ends where the environment ends the driven robot's episode
+    already is a FileExistsError, unless ``overwrite``). The readings are taken to follow the
+    hardware IR curve, or the fake robot's. With ``epsilon``, a uniformly random action instead
+    of the greedy one at that share of the steps. ``camera_fov`` is the phone's horizontal field
+    of view in degrees (None: the simulated camera's) and ``camera_tilt`` how far it looks down,
+    in degrees (None: as the simulated camera does); its frames are brought to the simulated
+    camera's size and view. A fake robot sends frames of ``frame_size`` (width, height; None:
+    the simulated camera's) at that field of view; ``frame_size`` with a real robot is an error.
+    On a fake robot a chase table drives the robot named ``agent`` (or the first of its role;
+    :func:`driven_robot`), and ``opponents``, other tables by agent name (a co-training run's),
+    drive the scenario's other learning robots of those names (:func:`fake_opponents`); with
+    ``until_capture`` the run ends where the environment ends the driven robot's episode
     (:meth:`FakeRobobo.chase_end`: a prey's at its capture, a predator's once every prey is
-    caught; a real robot cannot tell one: a ValueError, as is a scenario without a chase). A robot that cannot be reached
-    raises :class:`RobotLinkError`."""
+    caught; a real robot cannot tell one: a ValueError, as is a scenario without a chase). A
+    robot that cannot be reached raises :class:`RobotLinkError`."""
     check_log_dir(log_dir, overwrite)
     fake_options = {}
     _, _, scenario = parse_robot(robot)

@@ -2,21 +2,20 @@
 
 :class:`FakeRobobo` is an asyncio WebSocket server (the ``websockets`` package) that answers as
 the Robobo app does (see :mod:`marl_robobo.robot.wire`): the ``PASSWORD:`` handshake, MOVE and
-MOVE-BLOCKING (UNLOCK-MOVE 100 ms before the move ends), RESET-WHEELS, SET-SENSOR-FREQUENCY,
-IRS statuses at the status period, sent only when some reading moved by more than 15 (then all
+MOVE-BLOCKING (UNLOCK-MOVE 100 ms before the move ends), RESET-WHEELS, SET-SENSOR-FREQUENCY, IRS
+statuses at the status period, sent only when some reading moved by more than 15 (then all
 eight), WHEELS statuses, and the JPEG video stream after START-STREAM. A world under a reality
 profile (``robobo_hardware`` by default) drives it, on a real-time clock or ``speed`` times
 faster. The profile's timing and reporting fields (latency, jitter, blocking moves, IR band and
 status period, frame delay, JPEG) are left out there: the server's own clock, the link and the
-protocol provide them for the robot the wire drives (the other robots of a chase read their
-IR through the profile's reporting, as in the environment). With ``frame_size`` or
-``fov_deg`` the frames are the phone's own shape (a Robobo's are 480 x 640 portrait) and
-field of view, a true pinhole's as a phone's are
-(:class:`~marl_robobo.sim.camera.PhoneCamera`: a phone that looks down shows the floor
-narrower than the simulated camera does), with the profile's colours, tilt, blur and pixel
-noise, each scaled to the frame: the noise, given per simulated pixel, is that many times
-stronger per phone pixel as a simulated pixel spans phone pixels across, so that it averages
-down to the profile's over a simulated pixel's area.
+protocol provide them for the robot the wire drives (the other robots of a chase read their IR
+through the profile's reporting, as in the environment). With ``frame_size`` or ``fov_deg`` the
+frames are the phone's own shape (a Robobo's are 480 x 640 portrait) and field of view, a true
+pinhole's as a phone's are (:class:`~marl_robobo.sim.camera.PhoneCamera`: a phone that looks
+down shows the floor narrower than the simulated camera does), with the profile's colours, tilt,
+blur and pixel noise, each scaled to the frame: the noise, given per simulated pixel, is that
+many times stronger per phone pixel as a simulated pixel spans phone pixels across, so that it
+averages down to the profile's over a simulated pixel's area.
 
 The wire drives one robot of the scenario (its first unless told another). In a predator-prey
 scenario the others run, each control step on what it senses, as the environment drives them:
