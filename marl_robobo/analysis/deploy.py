@@ -73,7 +73,7 @@ def plot_deploy(log: pd.DataFrame, summary: dict | None = None, limits: dict[str
     latency.plot(step, log.latency_ms, color="black", linewidth=0.6, alpha=0.5, label="loop latency (ms)")
     latency.set_ylabel("latency (ms)")
     handles = ages.get_legend_handles_labels()[0] + latency.get_legend_handles_labels()[0]
-    ages.legend(handles, [h.get_label() for h in handles], **{**outside, "bbox_to_anchor": (1.07, 1.0)})
+    ages.legend(handles, [h.get_label() for h in handles], **{**outside, "bbox_to_anchor": (1.1, 1.0)})
 
     title = f"Deploy: {len(log)} step{'s' * (len(log) != 1)}"
     if len(log) > 1:
