@@ -404,9 +404,9 @@ class FakeRobobo:
     def _drive_others(self) -> None:
         """One control step of the other robots, on what each senses now (its IR as the robot
         reports it), as the environment drives them."""
-        readings, frames = self.world.ir().readings.copy(), self.world.camera_frames()  # the reporting keeps what it holds
+        readings, frames = self.world.ir().readings, self.world.camera_frames()
         if self._others_ir:
-            readings = self._others_ir.report(readings, self.world.time)
+            readings = self._others_ir.report(readings.copy(), self.world.time)  # a copy: the reporting keeps what it holds
         for i, driver in self._others.items():
             if i in self._caught:
                 commands = (0, 0)
