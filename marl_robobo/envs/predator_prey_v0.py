@@ -91,8 +91,10 @@ class PredatorPreyEnv(ParallelEnv):
 
     ## Episode End
     A prey is captured when a predator touches it (read from the physics): it terminates and
-    stops. When every prey is captured, the predators terminate too. All truncate after
-    ``max_cycles`` steps (500, an epoch of the paper).
+    stops, and from the next step on it is out of the arena (no robot touches it, no sensor or
+    camera sees it), so that the predators chase the prey still free. When every prey is
+    captured, the predators terminate too. All truncate after ``max_cycles`` steps (500, an
+    epoch of the paper).
 
     ## State
     ``state()`` is the whole world for a centralised critic: ``Box(-1, 1, (7 n + f + p + 1,),
@@ -321,6 +323,8 @@ class PredatorPreyEnv(ParallelEnv):
             readings, blob = self._sensed[robot][:2]
             commands = (0, 0) if robot in self._captured else controller.act(self.task.ir.calibrated(readings), blob, self.np_random)
             self.world.set_wheels(robot, *commands)
+        for prey in self._captured:  # caught in an earlier step: out of the game
+            self.world.take_out(prey)
         events = self.world.step()
         self._steps += 1
 

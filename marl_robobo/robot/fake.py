@@ -21,8 +21,9 @@ The wire drives one robot of the scenario (its first unless told another). In a 
 scenario the others run, each control step on what it senses, as the environment drives them:
 a scripted prey its script (it wanders or flees), a learning robot the table given for it
 (greedily; a co-trained opponent), or it stands still. A predator touching a prey is a capture:
-a captured prey stops, and :attr:`FakeRobobo.captured_at` records the captures the driven robot
-makes or suffers.
+a captured prey leaves the arena, as in the environment (the driven robot, caught, stays and goes
+where the wire drives it), and :attr:`FakeRobobo.captured_at` records the captures the driven
+robot makes or suffers.
 
 Faults can be injected: the link dropped after some seconds (the server then stops listening,
 as a robot gone from the network), IR statuses or frames stopped, every reply delayed.
@@ -420,8 +421,9 @@ class FakeRobobo:
             self.world.set_wheels(i, *commands)
 
     def _capture(self, contacts) -> None:
-        """A predator and a prey touching is a capture: the prey stops (the driven robot goes
-        where the wire drives it), and one the driven robot takes part in is recorded."""
+        """A predator and a prey touching is a capture: the prey leaves the arena (the driven
+        robot stays, and goes where the wire drives it), and one the driven robot takes part in
+        is recorded."""
         for pair in contacts:
             roles = [self.roles[i] for i in pair]
             if sorted(roles) != ["predator", "prey"]:
@@ -432,8 +434,8 @@ class FakeRobobo:
             self._caught.add(prey)
             if self.index in pair:
                 self.captured_at.append(self.world.time)
-            if prey in self._others:
-                self.world.set_wheels(prey, 0, 0)
+            if prey != self.index:  # out of the game, as the environment takes it out
+                self.world.take_out(prey)
 
     def chase_end(self) -> str | None:
         """Why the environment would have ended the driven robot's episode of the chase by now

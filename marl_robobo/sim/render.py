@@ -59,6 +59,8 @@ def top_down(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
     if show_ir:
         ir = world.ir()
         for i, (x, y, h) in enumerate(poses):
+            if i in world.taken_out:
+                continue
             for j, sensor in enumerate(geometry.IR_SENSORS):
                 start = geometry.transform(np.array([[sensor.x, sensor.y]]), x, y, h)[0]
                 dist = ir.distances[i, j]
@@ -68,6 +70,8 @@ def top_down(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
                 end = start + length * np.array([np.cos(h + sensor.yaw), np.sin(h + sensor.yaw)])
                 cv2.line(img, tuple(px(start)[0]), tuple(px(end)[0]), colour, 1, lineType=cv2.LINE_AA)
     for robot, (x, y, h) in zip(world.robots, poses):
+        if robot.index in world.taken_out:  # out of the arena
+            continue
         corners = px(geometry.robot_outline(x, y, h))
         cv2.fillPoly(img, [corners], COLOURS[robot.colour], lineType=cv2.LINE_AA)
         nose = geometry.transform(np.array([[0.0, 0.0], [geometry.BODY_FRONT, 0.0]]), x, y, h)

@@ -97,6 +97,9 @@ class Robot:
         self.control.position = self.body.position
         space.add(self.body, self.shape, self.control, self.pivot, self.gear)
 
+    def remove_from(self, space: pymunk.Space) -> None:
+        space.remove(self.body, self.shape, self.control, self.pivot, self.gear)
+
     def set_wheels(self, left: float, right: float) -> None:
         """Hold wheel commands (-100..100 each) until they are set again."""
         key = (left, right)

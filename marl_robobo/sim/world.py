@@ -192,6 +192,7 @@ class World:
         # merely persists; a step's contacts are those held at its start plus those begun in it.
         self._touching: list[dict[str, int]] = [{} for _ in self.robots]
         self._touching_pairs: dict[tuple[int, int], int] = {}
+        self.taken_out: set[int] = set()  # robots lifted out of the arena (take_out)
         for other in (WALL, OBSTACLE):
             self.space.on_collision(ROBOT, other, begin=self._on_touch, separate=self._on_release)
         self.space.on_collision(ROBOT, ROBOT, begin=self._on_robots, separate=self._on_robots_release)
@@ -259,6 +260,22 @@ class World:
 
     def set_wheels(self, robot: str | int, left: float, right: float) -> None:
         self.robot(robot).set_wheels(left, right)
+
+    def take_out(self, robot: str | int) -> None:
+        """Lift a robot out of the arena until the next :meth:`reset` (a caught prey leaves the
+        game): its wheels stop, nothing touches or pushes it, and no IR sensor or camera sees
+        it. Its pose stays the last it had. Call it between steps."""
+        robot = self.robot(robot)
+        if robot.index in self.taken_out:
+            return
+        robot.set_wheels(0, 0)
+        robot.remove_from(self.space)
+        self.scene.obj_active[self.scene.robot_obj[robot.index]] = False
+        self._touching[robot.index].clear()
+        for pair in [pair for pair in self._touching_pairs if robot.index in pair]:
+            del self._touching_pairs[pair]
+        self.taken_out.add(robot.index)
+        self._invalidate()
 
     def step(self, duration: float | None = None) -> StepEvents:
         """Advance by one control step (or ``duration`` seconds) with the wheel commands held."""

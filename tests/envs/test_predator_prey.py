@@ -87,6 +87,33 @@ def test_capture_is_contact_and_ends_the_episode():
     assert 3 <= step < 20
 
 
+
+def test_a_caught_prey_leaves_the_arena_and_the_predators_chase_the_other():
+    """2v2 with Braitenberg predators (they steer to the largest red blob) and the learning
+    prey driving forwards: a prey caught is out of the arena from the next step (it does not
+    move, and nothing touches it), so the predators go on to the other. While a caught prey
+    stayed, a predator kept driving at it, and both prey were caught in 5 of these 10 episodes."""
+    from marl_robobo.experiments.policies import chase_drivers
+
+    env = predator_prey_v0.parallel_env(scenario=TWO_V_TWO, max_cycles=500)
+    both = 0
+    for seed in range(10):
+        observations, infos = env.reset(seed=seed)
+        drivers, rng = chase_drivers(env, "braitenberg"), np.random.default_rng(0)
+        caught, where = set(), {}
+        while env.agents:
+            actions = {a: drivers[a].act(int(observations[a]), infos[a], rng) if a in drivers else 0 for a in env.agents}
+            observations, _, _, _, infos = env.step(actions)
+            assert env.world.taken_out == caught  # those caught in earlier steps
+            for prey, pose in where.items():
+                assert np.array_equal(env.world.poses[prey], pose)
+                assert all(prey not in pair for pair in env.world.events.robot_contacts)
+            caught = set(env._captured)
+            where.update({prey: env.world.poses[prey].copy() for prey in caught if prey not in where})
+        both += env.captured == 2
+    assert both >= 8, both
+
+
 def test_predator_terms_for_capture_walls_and_obstacles():
     options = {"capture_reward": 1000.0, "collision_reward": -20.0, "obstacle_reward": -10.0}
     predator = RobotSpec("predator_0", "yellow", "predator", PoseSpec(0.2, 1.0, 180.0))  # facing the wall at x = 0

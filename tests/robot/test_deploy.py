@@ -10,7 +10,6 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -187,8 +186,9 @@ def test_a_chase_tables_controller_takes_the_states_the_environment_takes(agent)
 
 def test_the_fake_robots_scripted_prey_runs_until_the_robot_catches_it():
     """In a chase scenario the fake's other robots run their scripts on what they sense (the
-    wanderer drives), and a predator robot touching the prey captures it: the prey stops, and
-    deploy's summary counts the capture from the first wheel command."""
+    wanderer drives), and a predator robot touching the prey captures it: the prey leaves the
+    arena, as in the environment, and deploy's summary counts the capture from the first
+    wheel command."""
     fake = FakeRobobo("predator_prey", seed=0)
     dt, substeps, period = fake.world.scenario.physics.dt, fake.world.scenario.physics.substeps, 0.2
     prey = fake.world.robots[1]
@@ -201,7 +201,7 @@ def test_the_fake_robots_scripted_prey_runs_until_the_robot_catches_it():
     x, y = prey.body.position
     fake.world.robots[0].body.position = (x + 0.1, y)  # the predator's body against the prey's
     fake._step(dt)
-    assert len(fake.captured_at) == 1
+    assert len(fake.captured_at) == 1 and fake.world.taken_out == {1}
     assert chase_summary(fake, period) == {"simulated_captures": 1, "steps_to_capture": pytest.approx(dt / period, abs=0.005)}
     fake.world.robots[0].body.position = (x + 1.0, y)  # out of reach again
     for _ in range(2 * substeps):
@@ -310,22 +310,20 @@ def test_deploy_runs_a_predator_run_folders_table_from_the_command_line(tmp_path
 
 
 def test_a_two_against_two_co_training_runs_tables_drive_the_fake_robot_and_its_opponents(tmp_path):
-    """Co-training on predator_prey_2v2 (two predators, a learning prey and a scripted one)
-    saves a table per learning robot; deployed as the second predator on the fake robot, the
-    run's other tables drive the first predator and the learning prey inside it, and both
-    move."""
+    """Co-training on predator_prey_2v2 (predator_prey_2v2_cotrain: two predators, a learning
+    prey and a scripted one) saves a table per learning robot; deployed as the second predator
+    on the fake robot, the run's other tables drive the first predator and the learning prey
+    inside it, and both move."""
     import json
 
     from click.testing import CliRunner
 
     from marl_robobo.cli import main
 
-    protocol = tmp_path / "cotrain_2v2.toml"
-    text = (Path(__file__).parents[2] / "scenarios" / "protocols" / "predator_prey_cotrain.toml").read_text()
-    protocol.write_text(text.replace('"predator_prey_cotrain"', '"cotrain_2v2"').replace("predator_prey_learning", "predator_prey_2v2"))
-    result = CliRunner().invoke(main, ["train", str(protocol), "--epochs", "2", "--steps", "50", "--no-evaluate", "--out", str(tmp_path)])
+    result = CliRunner().invoke(main, ["train", "predator_prey_2v2_cotrain", "--epochs", "2", "--steps", "50", "--no-evaluate",
+                                       "--out", str(tmp_path)])  # fmt: skip
     assert result.exit_code == 0, result.output
-    run = tmp_path / "cotrain_2v2__seed0"
+    run = tmp_path / "predator_prey_2v2_cotrain__seed0"
     assert sorted(p.name for p in run.glob("q_table_*.json")) == [f"q_table_{a}.json" for a in ("predator_0", "predator_1", "prey_0")]
     log = tmp_path / "log"
     result = CliRunner().invoke(main, ["deploy", str(run), "--agent", "predator_1", "--robot", "sim:predator_prey_2v2",
@@ -357,7 +355,7 @@ def test_a_chase_on_the_fake_ends_where_the_environment_ends_the_driven_robots_e
     fake = FakeRobobo("predator_prey_2v2", seed=0, driven="predator_1")
     assert fake.chase_end() is None
     touch(fake, 1, 2)
-    assert len(fake.captured_at) == 1 and fake.chase_end() is None  # prey_1 still runs
+    assert len(fake.captured_at) == 1 and fake.chase_end() is None and fake.world.taken_out == {2}  # prey_1 still runs
     touch(fake, 1, 3)
     assert len(fake.captured_at) == 2 and fake.chase_end() == "every prey caught"
     fake = FakeRobobo("predator_prey_2v2", seed=0, driven="prey_0")
@@ -365,6 +363,7 @@ def test_a_chase_on_the_fake_ends_where_the_environment_ends_the_driven_robots_e
     assert fake.chase_end() is None and not fake.captured_at
     touch(fake, 1, 2)
     assert fake.chase_end() == "the fake robot was caught" and len(fake.captured_at) == 1
+    assert fake.world.taken_out == {3}  # the wire's robot, caught, stays where the wire drives it
 
 
 def test_deploy_until_capture_ends_at_the_fake_robots_first_capture(tmp_path):

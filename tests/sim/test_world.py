@@ -140,3 +140,34 @@ def test_a_time_step_that_could_tunnel_is_refused(make_scenario):
     sc = make_scenario("[physics]\ndt = 0.2\ncontrol_step = 0.2\n")
     with pytest.raises(ValueError, match="physics.dt"):
         World(sc)
+
+
+def test_a_robot_taken_out_is_gone_from_physics_ir_and_camera_until_reset(make_scenario):
+    from marl_robobo.sim import BlobDetector
+
+    robots = (
+        '[[robots]]\nname = "a"\nstart = { x = 0.6, y = 1.0 }\n'
+        '[[robots]]\nname = "b"\ncolour = "red"\nstart = { x = 0.95, y = 1.0, heading_deg = 180 }\n'
+    )
+    world = World(make_scenario(robots=robots), seed=0)
+    world.reset()
+    red = BlobDetector(("red",))
+    front = geometry.IR_NAMES.index("FrontC")
+
+    def seen():
+        return np.isfinite(world.ir().distances[0, front]), world.blobs("a", red)["red"] is not None
+
+    assert seen() == (True, True)
+    world.take_out("b")
+    world.take_out(1)  # twice is once
+    assert world.taken_out == {1} and seen() == (False, False)
+    where = world.poses[1].copy()
+    world.set_wheels("a", 60, 60)
+    world.set_wheels("b", 80, 80)
+    contacts = set()
+    for _ in range(15):
+        contacts |= world.step().contacts[0]
+    assert world.poses[0, 0] > 1.1 and contacts == set()  # a drove through where b stood
+    assert np.array_equal(world.poses[1], where)
+    world.reset()
+    assert world.taken_out == set() and seen() == (True, True)
