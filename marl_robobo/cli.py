@@ -203,7 +203,8 @@ def _cotraining_curves(metrics):
 @main.command()
 @click.argument("task", type=click.Choice(TASKS))
 @click.option("--table", "table_paths", type=click.Path(exists=True, path_type=Path), multiple=True,
-              help="A saved Q-table or a run folder (predator-prey: every agent's table in it); repeat for several.")  # fmt: skip
+              help="A saved Q-table or a run folder (predator-prey: every agent's table in it; with a baseline --policy, "
+              "the run's learning prey's, which the baseline predators chase); repeat for several.")  # fmt: skip
 @click.option("--policy", type=click.Choice(["learned", "random", "braitenberg"]), default="learned", show_default=True)
 @click.option("--scenario", "scenarios", required=True, multiple=True, help="Scenario name or .toml file, trained on or not; repeat for several.")
 @click.option("--protocol", help="Run with this protocol's env options (its [env] table), as its training did: for a baseline, "
@@ -223,7 +224,9 @@ def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes,
     A learned table runs with the environment options it was trained with; --protocol sets a
     protocol's options first (a table's own then win), and --env-option overrides both. Every
     table meets every map with the same episode seeds. With --epsilon a learned table of a
-    single-robot task dithers: its policy is then named learned_eps<EPSILON>.
+    single-robot task dithers: its policy is then named learned_eps<EPSILON>. A baseline
+    predator-prey --policy with a run's --table chases the run's learning prey, as training's
+    own evaluation does.
     """
     import pandas as pd
 
@@ -814,11 +817,16 @@ def _driver(task: str, policy: str, table_path: Path | None, env_options, base: 
     """What drives the robots, and the env options to run it with (``base``, a protocol's,
     then a learned table's own, then --env-option): predator-prey tables by agent (none for a
     baseline), or a single-robot policy."""
+    if task == "predator_prey":
+        tables = _chase_tables(table_path) if policy == "learned" or table_path is not None else {}
+        if policy != "learned" and table_path is not None:  # the baseline predators chase the run's learning prey
+            tables = {agent: table for agent, table in tables.items() if agent.startswith("prey")}
+            if not tables:
+                raise click.UsageError(f"--policy {policy} with --table drives the run's learning prey by its table, "
+                                       f"and {table_path} holds no prey's table (q_table_prey_<n>.json)")  # fmt: skip
+        return tables, {**(base or {}), **_trained_env(task, tables.values(), env_options)}
     if table_path is not None and policy != "learned":
         raise click.UsageError(f"--table is for --policy learned; --policy {policy} drives without a table")
-    if task == "predator_prey":
-        tables = _chase_tables(table_path) if policy == "learned" else {}
-        return tables, {**(base or {}), **_trained_env(task, tables.values(), env_options)}
     chosen = _policy(policy, table_path, epsilon)
     return chosen, {**(base or {}), **_trained_env(task, [chosen.table] if policy == "learned" else [], env_options)}
 

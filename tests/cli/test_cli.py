@@ -219,3 +219,32 @@ def test_a_baseline_runs_under_a_protocols_env_options(tmp_path):
     assert not tables["protocol"].equals(tables["plain"])
     result = runner.invoke(main, [*common, "--protocol", "foraging"])
     assert result.exit_code == 2 and "a protocol of foraging, not obstacle_avoidance" in result.output
+
+
+def test_a_baseline_chases_a_runs_learning_prey_as_training_evaluates_it(tmp_path):
+    # predator_prey_2v2_cotrain: two predators and a prey learn; its evaluation sets the
+    # baseline predators against the run's prey, and `evaluate --policy P --table RUN` does too.
+    runner = CliRunner()
+    result = runner.invoke(main, ["train", "predator_prey_2v2_cotrain", "--epochs", "1", "--steps", "30", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    run = tmp_path / "predator_prey_2v2_cotrain__seed0"
+    assert sorted(p.name for p in run.glob("q_table_*.json")) == [f"q_table_{a}.json" for a in ("predator_0", "predator_1", "prey_0")]
+    trained = pd.read_csv(tmp_path / "predator_prey_2v2_cotrain__evaluation.csv")
+    columns = ["episode", "agent", "steps", "prey_captured", "cumulative_reward", "seen_steps"]
+    for policy in ("braitenberg", "random"):
+        out = tmp_path / f"{policy}.csv"
+        result = runner.invoke(main, ["evaluate", "predator_prey", "--policy", policy, "--table", str(run), "--scenario",
+                                      "predator_prey_2v2", "--protocol", "predator_prey_2v2_cotrain", "--episodes", "10",
+                                      "--steps", "30", "--seed", "1000", "--out", str(out)])  # fmt: skip
+        assert result.exit_code == 0, result.output
+        expected = trained[trained.policy == policy][columns].reset_index(drop=True)
+        assert len(expected) == 30 and pd.read_csv(out)[columns].equals(expected)
+    # Without the table the learning prey moves at random: another chase.
+    result = runner.invoke(main, ["evaluate", "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey_2v2",
+                                  "--protocol", "predator_prey_2v2_cotrain", "--episodes", "10", "--steps", "30", "--seed", "1000",
+                                  "--out", str(tmp_path / "alone.csv")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert not pd.read_csv(tmp_path / "alone.csv")[columns].equals(pd.read_csv(tmp_path / "braitenberg.csv")[columns])
+    result = runner.invoke(main, ["evaluate", "predator_prey", "--policy", "random", "--table", str(run / "q_table_predator_0.json"),
+                                  "--scenario", "predator_prey_2v2", "--episodes", "1"])  # fmt: skip
+    assert result.exit_code == 2 and "holds no prey's table" in result.output
