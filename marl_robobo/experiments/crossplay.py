@@ -16,7 +16,9 @@ every pairing over the same greedy episodes (the same episode seeds), on the pro
 evaluation arena with its env options. A side's **strength** is then judged on a pool every
 run's side meets alike: a predator's, its capture rate against the fixed prey and every run's
 final prey; a prey's, the share of episodes it escapes against the fixed predators and every
-run's final predator. :func:`strength_verdict` compares the schedules (simultaneous,
+run's final predator. With several prey (``predator_prey_2v2_cotrain``), an episode's capture
+is the share of the prey caught (a scripted one too), and its time to capture the steps until
+the last is caught: the predators score as a team, the prey as one. :func:`strength_verdict` compares the schedules (simultaneous,
 alternating) with the IQM over runs and a bootstrap interval of the difference.
 """
 
@@ -72,14 +74,19 @@ def _scripted_arena(scenario: str, controller: str, level: int):
 
 def play(predator: dict | None, prey: dict | None, arena, env: dict, episodes: int, steps: int, seed: int, policy: str = "learned") -> pd.DataFrame:
     """Greedy episodes of one pairing: ``predator`` and ``prey`` are ``{agent: table}`` (None:
-    the side is driven by ``policy``, or by the arena's script, or at random). One row per episode."""
+    the side is driven by ``policy``, or by the arena's script, or at random). One row per
+    episode: ``captured``, the share of the arena's prey caught (with one prey, 0 or 1), and
+    ``time_to_capture``, the steps until the last of them was caught (NaN: one was not)."""
     from marl_robobo.experiments.evaluation import evaluate_chase
 
+    n_prey = sum(robot.role == "prey" for robot in (load_scenario(arena) if isinstance(arena, str) else arena).robots)
     tables = {**(predator or {}), **(prey or {})}
     table = evaluate_chase(tables, arena, episodes, steps, seed, env, "learned" if predator else policy)
-    rows = table[table.role == "predator"].groupby("episode", as_index=False).agg(
-        captured=("prey_captured", "max"), time_to_capture=("steps_to_first_capture", "min"), steps=("steps", "max"))  # fmt: skip
-    return rows.assign(captured=(rows.captured > 0).astype(float))
+    rows = table[table.role == "predator"].groupby("episode", as_index=False).agg(caught=("prey_captured", "max"), steps=("steps", "max"))
+    # The predators' episode ends when the last prey is caught: its length is then the time to capture.
+    every = rows.caught == n_prey
+    return pd.DataFrame({"episode": rows.episode, "captured": rows.caught / n_prey, "time_to_capture": rows.steps.where(every),
+                         "steps": rows.steps})  # fmt: skip
 
 
 def _job(kind: str, run: str, opponent_run: str, predator_label: str, prey_label: str, predator, prey, arena, env, episodes, steps,
@@ -198,8 +205,9 @@ def write_report(table: pd.DataFrame, out: Path, figures: list[Path]) -> Path:
         f"Made by `marl-robobo crossplay`: {strength.run.nunique()} runs, {episodes} greedy episodes per pairing, the same "
         "episode seeds in every pairing. A predator's strength is its capture rate against the scripted prey (the "
         "wanderer at levels 1-5, the evasive prey), a random prey and every run's final prey; a prey's is the share of "
-        "episodes it escapes against a random and a Braitenberg predator and every run's final predator. IQM over "
-        "runs, 95 % bootstrap intervals in brackets.\n",
+        "episodes it escapes against a random and a Braitenberg predator and every run's final predator (with several "
+        "prey, an episode's capture is the share of them caught, a scripted one too, and its time to capture the steps "
+        "until the last is caught). IQM over runs, 95 % bootstrap intervals in brackets.\n",
         "## Which schedule gives the stronger side\n",
         verdicts.to_markdown(index=False) + "\n",
         "## Per run\n",

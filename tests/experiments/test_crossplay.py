@@ -79,3 +79,23 @@ def test_the_command_writes_its_report_and_refuses_what_is_not_cotraining(runs, 
     assert result.exit_code == 2 and "its prey does not learn" in result.output
     result = CliRunner().invoke(main, ["crossplay", str(tmp_path), "--out", str(tmp_path / "x")])
     assert result.exit_code == 2 and "not a run folder" in result.output
+
+
+def test_with_two_prey_a_capture_is_the_share_caught_and_its_time_is_until_the_last(tmp_path):
+    from marl_robobo.experiments.evaluation import evaluate_chase
+    from marl_robobo.experiments.runs import load_tables
+
+    protocol = load_protocol("predator_prey_2v2_cotrain").scaled(epochs=2, steps=30)
+    paths = [str(tmp_path / f"seed{seed}") for seed in (0, 1)]
+    for seed, path in enumerate(paths):
+        train(protocol, seed, path, progress=False)
+    table = crossplay(paths, episodes=4, steps=150, workers=1, progress=False)
+    assert set(table.captured) <= {0.0, 0.5, 1.0} and 0.5 in set(table.captured)
+    assert (table.time_to_capture.notna() == (table.captured == 1.0)).all()
+    # Braitenberg predators against the first run's final prey, as evaluate_chase plays them.
+    played = table[(table.run == paths[0]) & (table.predator == "braitenberg")].sort_values("episode")
+    prey = {"prey_0": load_tables(paths[0])["prey_0"]}
+    chase = evaluate_chase(prey, "predator_prey_2v2", 4, 150, 2000, dict(protocol.env), "braitenberg")
+    first = chase[chase.agent == "predator_0"]
+    assert played.captured.tolist() == (first.prey_captured / 2).tolist()
+    assert played.time_to_capture.fillna(-1).tolist() == first.steps.where(first.prey_captured == 2, -1).tolist()
