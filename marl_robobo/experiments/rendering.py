@@ -31,7 +31,7 @@ class _Annotator:
     def ring(self, x: float, y: float, colour) -> None:
         self.marks.append([float(x), float(y), colour, MARK_FRAMES])
 
-    def frame(self, image: np.ndarray, step: int, lines: list[str]) -> np.ndarray:
+    def frame(self, image: np.ndarray, step: int, lines: list[str], note: str = "") -> np.ndarray:
         from marl_robobo.sim.render import caption, mark
 
         image = image.copy()
@@ -39,7 +39,7 @@ class _Annotator:
             mark(image, self.world, self.size, m[0], m[1], m[2])
             m[3] -= 1
         self.marks = [m for m in self.marks if m[3] > 0]
-        return caption(image, [f"{self.label}   step {step}", *lines], self.legend)
+        return caption(image, [f"{self.label}   step {step}" + (f", {note}" if note else ""), *lines], self.legend)
 
 
 def render_episode(
@@ -90,11 +90,17 @@ def render_chase(
     observations, infos = env.reset(seed=seed)
     notes = _Annotator(env.world, size, label or policy, ("crash", "capture"))
 
-    def lines(actions: dict | None) -> list[str]:
-        described = {a: env.describe(a)["state_name"] for a in env.agents}
-        return [f"{a}: {s}" + (f", {env.task.actions[actions[a]].name}" if actions else "") for a, s in described.items()]
+    def lines(actions: dict) -> list[str]:
+        """A line per agent, whether or not it is still in the episode: every frame the same height."""
+        out = []
+        for a in env.possible_agents:
+            if a in env.agents:
+                out.append(f"{a}: {env.describe(a)['state_name']}" + (f", {env.task.actions[actions[a]].name}" if a in actions else ""))
+            else:
+                out.append(f"{a}: " + ("caught" if env.robot_of[a] in env._captured else "done"))
+        return out
 
-    frames = [notes.frame(env.render(), 0, lines(None))]
+    frames = [notes.frame(env.render(), 0, lines({}))]
     touching = [set() for _ in env.world.robots]
     for step in tqdm(range(1, steps + 1), desc="render predator_prey", unit="step", leave=False, disable=not progress):
         if not env.agents:
@@ -107,7 +113,7 @@ def render_chase(
                 actions[a] = greedy_action(tables[a].values[int(observations[a])], rng)
             else:
                 actions[a] = int(rng.integers(len(env.task.actions)))
-        acting = list(env.agents)
+        acting, caught = list(env.agents), set(env._captured)
         observations, _, _, _, infos = env.step(actions)
         poses = env.world.poses
         for i, contacts in enumerate(env.world.events.contacts):
@@ -115,11 +121,8 @@ def render_chase(
             if hits - touching[i]:  # a contact with a wall or an obstacle began
                 notes.ring(poses[i, 0], poses[i, 1], CRASH)
             touching[i] = hits
-        for a in acting:
-            if infos.get(a, {}).get("captures"):
-                prey = [i for i, r in enumerate(env.world.robots) if r.role == "prey"]
-                for i in prey:
-                    notes.ring(poses[i, 0], poses[i, 1], CAPTURE)
-        shown = {a: actions[a] for a in acting if a in env.agents} if env.agents else None
-        frames.append(notes.frame(env.render(), step, lines(shown) if env.agents else ["episode over: the prey is caught"]))
+        for i in env._captured - caught:
+            notes.ring(poses[i, 0], poses[i, 1], CAPTURE)
+        over = "" if env.agents else ("all prey caught" if env.captured == len(env.prey) else "time up")
+        frames.append(notes.frame(env.render(), step, lines({a: actions[a] for a in acting if a in env.agents}), over))
     return frames

@@ -53,3 +53,22 @@ def test_eaten_items_and_a_capture_are_ringed():
     frames = render_chase({}, "predator_prey", 300, seed=0, size=200, policy="braitenberg")
     assert len(frames) < 301 and shows(frames[-1][:height], CAPTURE)  # the capture ends the episode, ringed
     assert 1 <= sum(shows(f[:height], CAPTURE) for f in frames) <= MARK_FRAMES
+
+
+def test_a_chase_whose_agents_leave_it_keeps_every_frame_the_same_size(tmp_path):
+    """A learning prey caught leaves the agents, and every caught prey leaves the map, yet the
+    caption keeps a line per agent: frames of one size, which a GIF needs."""
+    from marl_robobo.envs.predator_prey_v0 import parallel_env
+    from marl_robobo.sim.render import save_video
+
+    for scenario in ("predator_prey_learning", "predator_prey_2v2"):
+        chase = parallel_env(scenario=scenario, render_mode="rgb_array", render_size=200)
+        chase.reset(seed=0)
+        height = chase.render().shape[0]
+        frames = render_chase({}, scenario, 300, seed=0, size=200, policy="braitenberg")
+        assert len(frames) < 301 and len({f.shape for f in frames}) == 1, scenario  # every prey caught, in frames of one size
+        rings = [k for k, f in enumerate(frames) if shows(f[:height], CAPTURE)]
+        assert rings and rings[-1] == len(frames) - 1
+        if scenario == "predator_prey_2v2":  # two captures, ringed apart
+            assert rings[0] < len(frames) - 1 - MARK_FRAMES
+    assert save_video(frames, tmp_path / "chase.gif", 5).stat().st_size > 1000
