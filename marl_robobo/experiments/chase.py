@@ -71,6 +71,6 @@ def run_chase_epoch(
     captured = env.captured
     drawn = {f"reality.{key}": value for key, value in env.drawn_reality.items()}
     return [
-        {"agent": a, "role": role[a], "learning": learns[a], **stats[a], "prey_captured": captured, **drawn}
+        {"agent": a, "role": role[a], "learning": learns[a], **stats[a], "prey_captured": captured, "prey_total": len(env.prey), **drawn}
         for a in env.possible_agents
     ]

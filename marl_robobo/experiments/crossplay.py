@@ -78,15 +78,10 @@ def play(predator: dict | None, prey: dict | None, arena, env: dict, episodes: i
     episode: ``captured``, the share of the arena's prey caught (with one prey, 0 or 1), and
     ``time_to_capture``, the steps until the last of them was caught (NaN: one was not)."""
     from marl_robobo.experiments.evaluation import evaluate_chase
+    from marl_robobo.experiments.measures import chase_outcomes
 
-    n_prey = sum(robot.role == "prey" for robot in (load_scenario(arena) if isinstance(arena, str) else arena).robots)
     tables = {**(predator or {}), **(prey or {})}
-    table = evaluate_chase(tables, arena, episodes, steps, seed, env, "learned" if predator else policy)
-    rows = table[table.role == "predator"].groupby("episode", as_index=False).agg(caught=("prey_captured", "max"), steps=("steps", "max"))
-    # The predators' episode ends when the last prey is caught: its length is then the time to capture.
-    every = rows.caught == n_prey
-    return pd.DataFrame({"episode": rows.episode, "captured": rows.caught / n_prey, "time_to_capture": rows.steps.where(every),
-                         "steps": rows.steps})  # fmt: skip
+    return chase_outcomes(evaluate_chase(tables, arena, episodes, steps, seed, env, "learned" if predator else policy), ["episode"])
 
 
 def _job(kind: str, run: str, opponent_run: str, predator_label: str, prey_label: str, predator, prey, arena, env, episodes, steps,

@@ -6,8 +6,10 @@
 | obstacle avoidance | ``coverage`` (share of free cells) | higher | mean |
 | foraging | ``steps_to_all_food`` | lower | median; an episode that leaves food counts its whole budget |
 | foraging | ``food_per_1000_steps`` | higher | mean |
-| predator-prey | ``capture_rate`` (episodes with a capture) | higher | mean |
-| predator-prey | ``time_to_capture`` (steps) | lower | median; an episode without a capture counts its budget |
+| predator-prey | ``capture_rate`` (the share of the prey caught: with one, episodes with a capture) | higher | mean |
+| predator-prey | ``time_to_capture`` (steps until the last prey is caught) | lower | median; an episode that leaves a prey free counts its budget |
+
+With several prey the predators score as a team (:func:`chase_outcomes`).
 """
 
 from __future__ import annotations
@@ -33,12 +35,22 @@ MEASURES: dict[str, dict[str, tuple[str, str]]] = {
 }
 
 
+def chase_outcomes(table: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    """One row per episode (``by`` names it) of a chase's evaluation table: ``captured``, the
+    share of the arena's prey caught (with one prey, 0 or 1), ``time_to_capture``, the steps
+    until the last was caught (NaN: one was not), and ``steps``, the episode's length. The
+    predators' episode ends when the last prey is caught, so its length is then that time."""
+    rows = table[table.role == "predator"].groupby(by, as_index=False).agg(
+        caught=("prey_captured", "max"), total=("prey_total", "max"), steps=("steps", "max"))  # fmt: skip
+    every = rows.caught == rows.total
+    return rows.assign(captured=rows.caught / rows.total, time_to_capture=rows.steps.where(every))[[*by, "captured", "time_to_capture", "steps"]]
+
+
 def episode_measures(task: str, table: pd.DataFrame, steps: int) -> pd.DataFrame:
     """One row per episode (per scenario) with the task's measures as columns."""
     if task == "predator_prey":
-        table = table[table.role == "predator"].groupby(["scenario", "episode"], as_index=False).agg(
-            captured=("prey_captured", "max"), first=("steps_to_first_capture", "min"))  # fmt: skip
-        return table.assign(capture_rate=(table.captured > 0).astype(float), time_to_capture=table["first"].fillna(steps))
+        table = chase_outcomes(table, ["scenario", "episode"])
+        return table.assign(capture_rate=table.captured, time_to_capture=table.time_to_capture.fillna(steps))
     if task == "foraging":
         return table.assign(steps_to_all_food=table.steps_to_all_food.fillna(steps),
                             food_per_1000_steps=1000.0 * table.food_collected / table.steps)  # fmt: skip

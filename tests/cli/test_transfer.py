@@ -141,3 +141,20 @@ def test_a_rerun_takes_the_runs_already_scored_and_scores_only_the_others(tiny_r
     assert other.exit_code == 0 and "already scored" not in other.output
     assert len(list((out / "runs").glob("*.csv"))) == 4
     assert (out / "transfer.csv").read_bytes() != table
+
+
+def test_with_two_prey_the_predators_score_the_share_caught_and_the_time_to_the_last():
+    """A chase's measures count the prey as a team, read from evaluate_chase's rows: here one
+    episode catches one prey of two (and one predator makes both captures of the other)."""
+    from marl_robobo.experiments.measures import episode_measures
+
+    rows = []
+    for episode, caught, steps, firsts in [(0, 1, 500, (40.0, math.nan)), (1, 2, 80, (30.0, math.nan))]:
+        for agent, first in zip(("predator_0", "predator_1"), firsts):
+            rows.append({"scenario": "predator_prey_2v2", "episode": episode, "agent": agent, "role": "predator",
+                         "prey_captured": caught, "prey_total": 2, "steps": steps, "steps_to_first_capture": first})  # fmt: skip
+        rows.append({"scenario": "predator_prey_2v2", "episode": episode, "agent": "prey_0", "role": "prey",
+                     "prey_captured": caught, "prey_total": 2, "steps": 25, "steps_to_first_capture": math.nan})  # fmt: skip
+    measures = episode_measures("predator_prey", pd.DataFrame(rows), 500)
+    assert measures.capture_rate.tolist() == [0.5, 1.0]
+    assert measures.time_to_capture.tolist() == [500, 80]  # a prey left free: the budget; else the last capture's step
