@@ -364,6 +364,11 @@ class PredatorPreyEnv(ParallelEnv):
         """Prey captured so far in the episode."""
         return len(self._captured)
 
+    @property
+    def captured_robots(self) -> frozenset[int]:
+        """The world's indices of the prey captured so far in the episode."""
+        return frozenset(self._captured)
+
     def render(self):
         if not hasattr(self, "agents"):
             raise ResetNeeded("call reset() before render()")

@@ -18,8 +18,9 @@ run's side meets alike: a predator's, its capture rate against the fixed prey an
 final prey; a prey's, the share of episodes it escapes against the fixed predators and every
 run's final predator. With several prey (``predator_prey_2v2_cotrain``), an episode's capture
 is the share of the prey caught (a scripted one too), and its time to capture the steps until
-the last is caught: the predators score as a team, the prey as one. :func:`strength_verdict` compares the schedules (simultaneous,
-alternating) with the IQM over runs and a bootstrap interval of the difference.
+the last is caught: the predators score as a team, the prey as one. :func:`strength_verdict`
+compares the schedules (simultaneous, alternating) with the IQM over runs and a bootstrap
+interval of the difference.
 """
 
 from __future__ import annotations

@@ -97,7 +97,7 @@ def render_chase(
             if a in env.agents:
                 out.append(f"{a}: {env.describe(a)['state_name']}" + (f", {env.task.actions[actions[a]].name}" if a in actions else ""))
             else:
-                out.append(f"{a}: " + ("caught" if env.robot_of[a] in env._captured else "done"))
+                out.append(f"{a}: " + ("caught" if env.robot_of[a] in env.captured_robots else "done"))
         return out
 
     frames = [notes.frame(env.render(), 0, lines({}))]
@@ -113,7 +113,7 @@ def render_chase(
                 actions[a] = greedy_action(tables[a].values[int(observations[a])], rng)
             else:
                 actions[a] = int(rng.integers(len(env.task.actions)))
-        acting, caught = list(env.agents), set(env._captured)
+        acting, caught = list(env.agents), env.captured_robots
         observations, _, _, _, infos = env.step(actions)
         poses = env.world.poses
         for i, contacts in enumerate(env.world.events.contacts):
@@ -121,7 +121,7 @@ def render_chase(
             if hits - touching[i]:  # a contact with a wall or an obstacle began
                 notes.ring(poses[i, 0], poses[i, 1], CRASH)
             touching[i] = hits
-        for i in env._captured - caught:
+        for i in env.captured_robots - caught:
             notes.ring(poses[i, 0], poses[i, 1], CAPTURE)
         over = "" if env.agents else ("all prey caught" if env.captured == len(env.prey) else "time up")
         frames.append(notes.frame(env.render(), step, lines({a: actions[a] for a in acting if a in env.agents}), over))

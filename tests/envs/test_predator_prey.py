@@ -108,7 +108,7 @@ def test_a_caught_prey_leaves_the_arena_and_the_predators_chase_the_other():
             for prey, pose in where.items():
                 assert np.array_equal(env.world.poses[prey], pose)
                 assert all(prey not in pair for pair in env.world.events.robot_contacts)
-            caught = set(env._captured)
+            caught = set(env.captured_robots)
             where.update({prey: env.world.poses[prey].copy() for prey in caught if prey not in where})
         both += env.captured == 2
     assert both >= 8, both
