@@ -87,7 +87,6 @@ def test_capture_is_contact_and_ends_the_episode():
     assert 3 <= step < 20
 
 
-
 def test_a_caught_prey_leaves_the_arena_and_the_predators_chase_the_other():
     """2v2 with Braitenberg predators (they steer to the largest red blob) and the learning
     prey driving forwards: a prey caught is out of the arena from the next step (it does not
