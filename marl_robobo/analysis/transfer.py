@@ -6,6 +6,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from marl_robobo.experiments.transfer import spearman
+
 
 def plot_transfer(table: pd.DataFrame):
     """One panel per measure (rows) and profile (columns): each point a run on one scenario,
@@ -25,9 +27,15 @@ def plot_transfer(table: pd.DataFrame):
             values = np.concatenate([cell.nominal.to_numpy(), cell.perturbed.to_numpy()])
             low, high = (float(values.min()), float(values.max())) if len(values) else (0.0, 1.0)
             ax.plot([low, high], [low, high], color="grey", linewidth=0.8, linestyle="--")
-            rho = cell.nominal.rank().corr(cell.perturbed.rank()) if len(cell) >= 3 else float("nan")
+            rho = spearman(cell.nominal, cell.perturbed)
             better = cell.better.iloc[0] if len(cell) else ""
-            ax.set_title(f"{measure} ({better} is better)\nunder {profile}: Spearman {rho:.2f}", fontsize=9)
+            if not np.isnan(rho):
+                correlation = f"Spearman {rho:.2f}"
+            elif len(cell) < 3:
+                correlation = "no Spearman (under 3 points)"
+            else:
+                correlation = "no Spearman (a side's scores all equal)"
+            ax.set_title(f"{measure} ({better} is better)\nunder {profile}: {correlation}", fontsize=9)
             ax.set_xlabel("nominal")
             ax.set_ylabel(f"under {profile}")
             ax.legend(fontsize=7)

@@ -178,12 +178,18 @@ def transfer(
     return pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"), ignore_index=True)
 
 
+def spearman(nominal: pd.Series, perturbed: pd.Series) -> float:
+    """Spearman's rank correlation of paired scores; NaN with fewer than 3 pairs, or where one
+    side's scores are all equal (no ranking to compare)."""
+    return float(nominal.rank().corr(perturbed.rank())) if len(nominal) >= 3 else float("nan")
+
+
 def rank_correlations(table: pd.DataFrame) -> pd.DataFrame:
     """Spearman's rank correlation of nominal and perturbed scores across runs, per protocol
     group (the task), profile, scenario and measure; NaN with fewer than 3 runs or no spread."""
     rows = []
     for (task, profile, scenario, measure), group in table.groupby(["task", "profile", "scenario", "measure"]):
-        rho = group.nominal.rank().corr(group.perturbed.rank()) if len(group) >= 3 else np.nan
+        rho = spearman(group.nominal, group.perturbed)
         rows.append({"task": task, "profile": profile, "scenario": scenario, "measure": measure, "runs": len(group),
                      "spearman": rho})  # fmt: skip
     return pd.DataFrame(rows)

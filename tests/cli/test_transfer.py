@@ -3,13 +3,15 @@ rank correlations, the figure, and where each profile lies against the training 
 
 import math
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
-from marl_robobo.experiments.transfer import retained, safe_runs, transfer_run
+from marl_robobo.analysis.transfer import plot_transfer
+from marl_robobo.experiments.transfer import retained, safe_runs, spearman, transfer_run
 from marl_robobo.sim.scenario import builtin_dir
 
 
@@ -117,6 +119,24 @@ def test_transfer_refuses_an_epsilon_for_a_chase(tmp_path):
 )  # fmt: skip
 def test_retained_share(nominal, perturbed, better, expected):
     assert retained(nominal, perturbed, better) == pytest.approx(expected)
+
+
+def test_the_figure_says_why_a_panel_has_no_rank_correlation():
+    """A panel where every perturbed score is equal (every table catches under the profile) or
+    with under 3 tables has no Spearman; its title says which, rather than 'nan'."""
+    rows = [{"run": f"r{i}", "protocol": "p", "scenario": "s", "profile": profile, "measure": "capture_rate",
+             "better": "higher", "nominal": nominal, "perturbed": perturbed, "episodes": 20}
+            for profile, pairs in (("equal", [(0.9, 1.0), (1.0, 1.0), (0.95, 1.0)]), ("ranked", [(0.9, 0.8), (1.0, 0.9), (0.95, 0.7)]),
+                                   ("two", [(0.9, 0.8), (1.0, 0.9)]))
+            for i, (nominal, perturbed) in enumerate(pairs)]  # fmt: skip
+    table = pd.DataFrame(rows)
+    assert np.isnan(spearman(table.nominal[:3], table.perturbed[:3])) and spearman(table.nominal[3:6], table.perturbed[3:6]) == 0.5
+    figure = plot_transfer(table)
+    titles = [ax.get_title() for ax in figure.axes]
+    plt.close(figure)
+    assert titles == ["capture_rate (higher is better)\nunder equal: no Spearman (a side's scores all equal)",
+                      "capture_rate (higher is better)\nunder ranked: Spearman 0.50",
+                      "capture_rate (higher is better)\nunder two: no Spearman (under 3 points)"]  # fmt: skip
 
 
 def test_a_rerun_takes_the_runs_already_scored_and_scores_only_the_others(tiny_runs, tmp_path):
