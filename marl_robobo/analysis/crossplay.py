@@ -11,15 +11,16 @@ from marl_robobo.experiments.crossplay import capture_grid
 
 
 def plot_grids(table: pd.DataFrame):
-    """Per protocol (columns), the capture rate (top) and the median time to capture (bottom)
-    of every predator snapshot against every prey snapshot of the same run."""
+    """Per protocol (columns), the capture rate (top: the share of the prey caught) and the
+    median time until every prey is caught (bottom) of every predator snapshot against every
+    prey snapshot of the same run."""
     rates, times = capture_grid(table, "captured"), capture_grid(table, "time_to_capture")
     protocols = list(rates)
     fig, axes = plt.subplots(2, len(protocols), figsize=(4.6 * len(protocols), 7.6), squeeze=False, layout="constrained")
     runs = table.groupby("protocol").run.nunique()
     for col, protocol in enumerate(protocols):
-        for row, (grid, title, cmap, vmax) in enumerate(((rates[protocol], "capture rate", "viridis", 1.0),
-                                                         (times[protocol], "median steps to capture (none: the budget)", "magma_r", None))):  # fmt: skip
+        for row, (grid, title, cmap, vmax) in enumerate(((rates[protocol], "capture rate (share of the prey caught)", "viridis", 1.0),
+                                                         (times[protocol], "median steps until every prey is caught\n(some left free: the budget)", "magma_r", None))):  # fmt: skip
             ax = axes[row][col]
             image = ax.imshow(grid.to_numpy(dtype=float), origin="lower", cmap=cmap, vmin=0.0, vmax=vmax, aspect="auto")
             ax.set_xticks(range(grid.shape[1]), grid.columns)
@@ -30,7 +31,7 @@ def plot_grids(table: pd.DataFrame):
                 ax.text(j, i, f"{value:.2f}" if vmax else f"{value:.0f}", ha="center", va="center", fontsize=7, color=ink)
             ax.set_xlabel("prey: epoch of its snapshot")
             ax.set_ylabel("predator: epoch of its snapshot")
-            ax.set_title(f"{protocol}: {title}\n({runs[protocol]} runs, greedy episodes pooled)", fontsize=9)
+            ax.set_title(f"{protocol}\n{title}\n({runs[protocol]} runs, greedy episodes pooled)", fontsize=9)
             fig.colorbar(image, ax=ax, shrink=0.8)
     return fig
 
