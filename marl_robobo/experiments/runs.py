@@ -14,6 +14,7 @@ One process at a time writes a run folder: :func:`locked` refuses a second, nami
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -22,14 +23,16 @@ import socket
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from marl_robobo.learning import QTable
-from marl_robobo.learning.qtable import write_json_atomic
+from marl_robobo.learning.qtable import write_json_atomic, write_text_atomic
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from marl_robobo.experiments.protocols import Protocol
 
 
@@ -145,6 +148,33 @@ def open_run(run: RunDirectory, config: dict, resume: bool) -> dict | None:
             leftover.unlink(missing_ok=True)
     write_json_atomic(run.config, config)
     return None
+
+
+def run_digest(run_dir: str | Path, snapshots: bool = False):
+    """A SHA-256 (a ``hashlib`` object, to update further) of a run's ``config.json`` and
+    tables, by name and content, with ``snapshots`` its snapshots' tables too: what a score kept
+    for the run was made from."""
+    run = Path(run_dir).resolve()
+    files = [run / "config.json", *sorted(run.glob("q_table*.json"))]
+    if snapshots:
+        files += sorted(run.glob("snapshots/epoch*/q_table*.json"))
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(path.relative_to(run).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest
+
+
+def kept_table(path: Path | None, make: Callable[[], pd.DataFrame], **read_options) -> pd.DataFrame:
+    """The table kept at ``path`` (a CSV, read with ``pandas.read_csv``'s ``read_options``);
+    or, where none is, ``make()``'s, then kept there, whole or not at all. None: not kept."""
+    import pandas as pd
+
+    if path is not None and path.is_file():
+        return pd.read_csv(path, **read_options)
+    table = make()
+    if path is not None:
+        write_text_atomic(path, table.to_csv(index=False))
+    return table
 
 
 def jsonable(value):

@@ -24,9 +24,7 @@ rerun with the same settings takes the rows kept and scores only the others.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -41,7 +39,7 @@ from marl_robobo.experiments.measures import (
     evaluate_tables,
     task_estimates,
 )
-from marl_robobo.experiments.runs import RunDirectory, load_tables
+from marl_robobo.experiments.runs import RunDirectory, kept_table, load_tables, run_digest
 from marl_robobo.sim import World, load_scenario
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
@@ -104,9 +102,7 @@ def kept_file(info: dict, profiles: list[str], episodes: int, steps: int | None,
     ``keep``: a name from the run's folder, its config and tables' files and the settings it is
     scored with."""
     run = Path(info["path"]).resolve()
-    digest = hashlib.sha256()
-    for path in [run / "config.json", *sorted(run.glob("q_table*.json"))]:
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    digest = run_digest(run)
     settings = {
         "run": str(run), "episodes": episodes, "steps": steps or info["steps"], "seed": seed,
         "epsilon": run_epsilon(info, epsilon), "profiles": [[p.name, p.values()] for p in map(load_reality, profiles)],
@@ -123,10 +119,10 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
     the rows scored and then kept there (see :func:`kept_file`)."""
     info = run_info(run_dir)
     kept = kept_file(info, profiles, episodes, steps, seed, epsilon, keep) if keep is not None else None
-    if kept is not None and kept.is_file():
-        return pd.read_csv(kept)
-    steps = steps or info["steps"]
-    epsilon = run_epsilon(info, epsilon)
+    return kept_table(kept, lambda: _transfer_rows(info, profiles, episodes, steps or info["steps"], seed, run_epsilon(info, epsilon)))
+
+
+def _transfer_rows(info: dict, profiles: list[str], episodes: int, steps: int, seed: int, epsilon: float) -> pd.DataFrame:
     base = load_reality(info["randomization"]["profile"])
     ranges = RealityRanges.parse(info["randomization"]["ranges"], info["path"], "randomization.ranges")
     nominal = _scores(info, "nominal", episodes, steps, seed, epsilon)
@@ -144,12 +140,7 @@ def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps:
                 "perturbed": after.value, "perturbed_low": after.low, "perturbed_high": after.high,
                 "retained": retained(before.value, after.value, better), "episodes": episodes, "epsilon": epsilon,
             })  # fmt: skip
-    table = pd.DataFrame(rows)
-    if kept is not None:
-        partial = kept.with_name(f".{kept.name}.{os.getpid()}")  # whole or not at all
-        table.to_csv(partial, index=False)
-        os.replace(partial, kept)
-    return table
+    return pd.DataFrame(rows)
 
 
 def transfer(
