@@ -333,7 +333,9 @@ def crossplay(runs, episodes, steps, seed, workers, out):
     a random one; its final prey meets a random and a Braitenberg predator; and every run's
     final predator meets every other run's final prey. Writes OUT/crossplay.csv (one row per
     episode), OUT/strengths.csv, the heat maps and the arms race as figures, and
-    OUT/crossplay.md: which schedule gives the stronger predator and the stronger prey.
+    OUT/crossplay.md: which schedule gives the stronger predator and the stronger prey. Each
+    pairing's episodes are kept in OUT/pairings/ as soon as it is played: a rerun with the
+    same runs and settings plays only the pairings not kept there.
     """
     from marl_robobo.analysis.crossplay import plot_arms_race, plot_fixed_opponents, plot_grids
     from marl_robobo.analysis.plots import save_figure
@@ -342,7 +344,7 @@ def crossplay(runs, episodes, steps, seed, workers, out):
 
     _check_writable(out)
     try:
-        table = play(list(runs), episodes, steps, seed, workers)
+        table = play(list(runs), episodes, steps, seed, workers, keep=out / "pairings")
     except (FileNotFoundError, ValueError) as err:
         raise click.UsageError(message_of(err)) from None
     out.mkdir(parents=True, exist_ok=True)

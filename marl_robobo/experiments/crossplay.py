@@ -26,14 +26,16 @@ interval of the difference.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import sys
 from pathlib import Path
 
 import pandas as pd
 
 from marl_robobo.analysis.stats import bootstrap, bootstrap_difference, seeds_phrase
 from marl_robobo.experiments.engine import run_jobs
-from marl_robobo.experiments.runs import RunDirectory, load_tables
+from marl_robobo.experiments.runs import RunDirectory, kept_table, load_tables, run_digest
 from marl_robobo.learning import QTable
 from marl_robobo.sim import load_scenario
 
@@ -86,9 +88,27 @@ def play(predator: dict | None, prey: dict | None, arena, env: dict, episodes: i
 
 
 def _job(kind: str, run: str, opponent_run: str, predator_label: str, prey_label: str, predator, prey, arena, env, episodes, steps,
-         seed, policy) -> pd.DataFrame:  # fmt: skip
-    rows = play(predator, prey, arena, env, episodes, steps, seed, policy)
-    return rows.assign(kind=kind, run=run, opponent_run=opponent_run, predator=predator_label, prey=prey_label)
+         seed, policy, kept: Path | None = None) -> pd.DataFrame:  # fmt: skip
+    def rows():
+        played = play(predator, prey, arena, env, episodes, steps, seed, policy)
+        return played.assign(kind=kind, run=run, opponent_run=opponent_run, predator=predator_label, prey=prey_label)
+
+    # read back as written: an empty opponent_run stays "", a missing time to capture NaN
+    return kept_table(kept, rows, keep_default_na=False, na_values={"time_to_capture": [""]})
+
+
+def kept_file(job: tuple, keep: str | Path, digests: dict[str, str]) -> Path:
+    """Where :func:`crossplay` keeps the rows of one pairing (a job of :func:`_job`) in the
+    folder ``keep``: a name from its run and kind, and a digest of both runs' config, tables
+    and snapshots (``digests``, by run, filled as needed), the arena and every setting."""
+    kind, run, opponent_run, predator_label, prey_label, _, _, arena, env, episodes, steps, seed, policy = job
+    for path in filter(None, (run, opponent_run)):
+        if path not in digests:
+            digests[path] = run_digest(path, snapshots=True).hexdigest()
+    settings = [digests[run], digests.get(opponent_run, ""), kind, predator_label, prey_label,
+                repr(load_scenario(arena) if isinstance(arena, str) else arena), env, episodes, steps, seed, policy]  # fmt: skip
+    digest = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return Path(keep) / f"{Path(run).name}-{kind.replace(' ', '_')}-{digest}.csv"
 
 
 def _side(tables: dict, role: str) -> dict:
@@ -96,10 +116,16 @@ def _side(tables: dict, role: str) -> dict:
 
 
 def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None = None, seed: int = 2000,
-              workers: int | None = None, progress: bool = True) -> pd.DataFrame:  # fmt: skip
+              workers: int | None = None, progress: bool = True, keep: str | Path | None = None) -> pd.DataFrame:  # fmt: skip
     """Every pairing of the module docstring, one row per episode: ``kind``, the predator's and
     the prey's labels (``epoch 4``, ``wanderer 5``, ``random``, ``braitenberg``), the run and
-    the opponent's run, ``captured`` (0 or 1) and ``time_to_capture`` (steps; NaN: none)."""
+    the opponent's run, ``captured`` (the share of the prey caught: with one prey, 0 or 1) and
+    ``time_to_capture`` (steps until the last was caught; NaN: one was not).
+
+    With ``keep``, each pairing's rows are kept in that folder as it is played, and taken from
+    it when the same pairing is asked for again (see :func:`kept_file`): an interrupted
+    cross-play, run again, plays only what it had not (with ``progress``, how many pairings are
+    taken is said on stderr)."""
     infos = [cotraining_run(d) for d in run_dirs]
     jobs = []
     for info in infos:
@@ -123,7 +149,14 @@ def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None 
                 jobs.append(("across", run, other["path"], f"epoch {info['final']}", f"epoch {other['final']}",
                              _side(final, "predator"), _side(other["snapshots"][other["final"]], "prey"), arena, env, episodes,
                              budget, seed, "learned"))  # fmt: skip
-    frames = run_jobs(_job, jobs, workers, progress=progress, desc="cross-play")
+    if keep is not None:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        digests: dict[str, str] = {}
+        jobs = [(*job, kept_file(job, keep, digests)) for job in jobs]
+        kept = sum(job[-1].is_file() for job in jobs)
+        if kept and progress:
+            print(f"{kept} of {len(jobs)} pairings already played with these settings (kept in {keep}); playing the others", file=sys.stderr)
+    frames = run_jobs(_job, jobs, workers, progress=progress, desc="cross-play", unit="pairing")
     table = pd.concat(frames, ignore_index=True)
     meta = pd.DataFrame([{"run": i["path"], "protocol": i["protocol"], "schedule": i["schedule"], "seed": i["seed"]} for i in infos])
     table = table.merge(meta, on="run", how="left")

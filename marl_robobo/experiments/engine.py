@@ -108,9 +108,10 @@ def _backend(backend: str, address: str | None, workers: int | None):
 
 def run_jobs(
     function: Callable, jobs: list[tuple], workers: int | None = None, backend: str = "local", address: str | None = None,
-    progress: bool = True, desc: str = "runs", catch: bool = False,
+    progress: bool = True, desc: str = "runs", catch: bool = False, unit: str = "run",
 ) -> list:  # fmt: skip
-    """``function(*job)`` for every job, on the backend; the results in the order of ``jobs``.
+    """``function(*job)`` for every job, on the backend; the results in the order of ``jobs``
+    (the progress bar counts them in ``unit``).
 
     With ``catch``, a job that raises gives a :class:`Failure` in its place and the others go
     on (the progress bar counts the failures); without, the first failure is raised as it was.
@@ -123,7 +124,7 @@ def run_jobs(
     failed = 0
     call = _guarded if catch else _indexed
     in_process = backend == "local" and workers == 1
-    with tqdm(total=len(jobs), desc=desc, unit="run", disable=not progress, file=sys.stderr) as bar, _stopping_workers_on_sigterm():
+    with tqdm(total=len(jobs), desc=desc, unit=unit, disable=not progress, file=sys.stderr) as bar, _stopping_workers_on_sigterm():
         with contextlib.nullcontext() if in_process else _backend(backend, address, workers):
             if in_process:
                 outcomes = (call(function, i, args) for i, args in enumerate(jobs))

@@ -49,6 +49,25 @@ def test_every_side_is_judged_on_the_same_pool(runs):
     assert strength.prey_episodes.iloc[0] == 2 * (2 + len(runs))
 
 
+def test_an_interrupted_crossplay_plays_again_only_the_pairings_it_had_not_kept(runs, tmp_path):
+    keep = tmp_path / "pairings"
+    whole = crossplay(runs[:2], episodes=2, steps=40, workers=1, progress=False, keep=keep)
+    pd.testing.assert_frame_equal(whole, crossplay(runs[:2], episodes=2, steps=40, workers=1, progress=False))
+    files = sorted(keep.iterdir())
+    assert len(files) == 2 * (2 * 2 + len(SCRIPTED_PREY) + 1 + 2 + 1) and not list(keep.glob(".*"))
+    for lost in files[:5]:  # as a kill leaves it: those not yet played are not there
+        lost.unlink()
+    marked = files[5]  # a kept pairing is read, not played again
+    pd.read_csv(marked).assign(captured=0.25).to_csv(marked, index=False)
+    again = crossplay(runs[:2], episodes=2, steps=40, workers=1, progress=False, keep=keep)
+    assert sorted(keep.iterdir()) == files
+    changed = again.captured != whole.captured
+    assert changed.sum() == 2 and (again.captured[changed] == 0.25).all()
+    pd.testing.assert_frame_equal(again[~changed], whole[~changed])
+    crossplay(runs[:2], episodes=2, steps=40, seed=8, workers=1, progress=False, keep=keep)
+    assert len(list(keep.iterdir())) == 2 * len(files)  # other settings, other pairings
+
+
 def test_the_verdict_names_a_schedule_only_when_the_interval_excludes_zero():
     def table(simultaneous, alternating):
         rows = [{"run": f"s{i}", "protocol": "c", "schedule": "simultaneous", "seed": i, "predator_capture_rate": v,
@@ -69,7 +88,14 @@ def test_the_command_writes_its_report_and_refuses_what_is_not_cotraining(runs, 
     result = CliRunner().invoke(main, ["crossplay", *runs, "--episodes", "1", "--steps", "30", "--workers", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert {p.name for p in out.iterdir()} == {"crossplay.csv", "strengths.csv", "crossplay.md", "crossplay_grids.png",
-                                                "arms_race.png", "fixed_opponents.png"}  # fmt: skip
+                                                "arms_race.png", "fixed_opponents.png", "pairings"}  # fmt: skip
+    first = (out / "crossplay.csv").read_bytes()
+    pairings = len(list((out / "pairings").iterdir()))
+    assert pairings == len(runs) * (2 * 2 + len(SCRIPTED_PREY) + 1 + 2 + len(runs) - 1)
+    result = CliRunner().invoke(main, ["crossplay", *runs, "--episodes", "1", "--steps", "30", "--workers", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert f"{pairings} of {pairings} pairings already played" in result.output
+    assert (out / "crossplay.csv").read_bytes() == first
     report = (out / "crossplay.md").read_text()
     assert "## Which schedule gives the stronger side" in report
     assert "gives the stronger" in report or "no clear difference" in report
