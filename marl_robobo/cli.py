@@ -67,7 +67,9 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
 
     Writes OUT/report.md (the paper's claims beside this run's, with the learned Q-tables),
     OUT/figures/*.png, OUT/metrics_<task>.csv and OUT/evaluation_<task>.csv (tidy tables),
-    OUT/agent_<task>.gif and every run directory under OUT/runs/.
+    OUT/agent_<task>.gif and every run directory under OUT/runs/. Run again into the same OUT
+    (after an interruption, say), it resumes the runs and takes the evaluations and transfer
+    scores already made from OUT/kept/.
     """
     from marl_robobo.experiments.reproduce import reproduce as run
 

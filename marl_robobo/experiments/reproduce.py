@@ -11,6 +11,8 @@ nominally and under the ``robobo_hardware`` and ``stress`` reality profiles.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +25,7 @@ from marl_robobo.analysis.transfer import plot_transfer
 from marl_robobo.experiments import claims
 from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.protocols import load_protocol
-from marl_robobo.experiments.runs import run_dir_name
+from marl_robobo.experiments.runs import kept_table, run_dir_name, run_digest
 from marl_robobo.experiments.training import train
 from marl_robobo.experiments.transfer import SAFE_CRASHES, safe_runs
 from marl_robobo.experiments.transfer import summary as summary_of_transfer
@@ -78,7 +80,9 @@ def _train_job(protocol_name: str, seed: int, out: str, epochs: int | None, step
     return protocol_name, seed, str(run_dir)
 
 
-def _evaluate_job(protocol_name: str, runs: list, steps: int | None, episodes: int | None) -> pd.DataFrame:
+def _evaluate_job(protocol_name: str, runs: list, steps: int | None, episodes: int | None, keep: str) -> pd.DataFrame:
+    """The evaluation of one protocol's runs, kept in the folder ``keep`` under a name made
+    from the runs' configs and tables and the settings (taken from there on a rerun)."""
     import dataclasses
 
     from marl_robobo.experiments.evaluation import evaluate_runs
@@ -86,7 +90,11 @@ def _evaluate_job(protocol_name: str, runs: list, steps: int | None, episodes: i
     protocol = load_protocol(protocol_name)
     if episodes:
         protocol = dataclasses.replace(protocol, evaluation=dataclasses.replace(protocol.evaluation, episodes=episodes))
-    return evaluate_runs(protocol, runs, steps, progress=False)
+    digest = hashlib.sha256(json.dumps([protocol_name, steps, episodes]).encode())
+    for seed, run_dir in runs:
+        digest.update(f"{seed}\0".encode() + run_digest(run_dir).digest())
+    kept = Path(keep) / f"evaluation-{protocol_name}-{digest.hexdigest()[:16]}.csv"
+    return kept_table(kept, lambda: evaluate_runs(protocol, runs, steps, progress=False))
 
 
 def reproduce(
@@ -112,9 +120,11 @@ def reproduce(
     for name, seed, run_dir in run_jobs(_train_job, jobs, workers, progress=progress, desc="training"):
         runs.setdefault(name, []).append((seed, run_dir))
     evaluated = [p for task in tasks for p in PROTOCOLS[task]]
-    jobs = [(name, runs[name], steps, episodes) for name in evaluated]
+    keep = out / "kept"  # what evaluation and transfer scored, taken from here on a rerun
+    jobs = [(name, runs[name], steps, episodes, str(keep)) for name in evaluated]
     evaluations = dict(zip(evaluated, run_jobs(_evaluate_job, jobs, workers, progress=progress, desc="evaluating")))
-    jobs = [(d, list(TRANSFER_PROFILES), episodes or 3, steps) for task in tasks for p in (SHOWN[task], RANDOMIZED[task]) for _, d in runs[p]]
+    jobs = [(d, list(TRANSFER_PROFILES), episodes or 3, steps, 1000, None, str(keep / "transfer"))
+            for task in tasks for p in (SHOWN[task], RANDOMIZED[task]) for _, d in runs[p]]  # fmt: skip
     transfers = pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"))
     transfers.to_csv(out / "transfer.csv", index=False)
 

@@ -11,16 +11,14 @@ from nbclient import NotebookClient
 from marl_robobo.cli import main
 from marl_robobo.experiments.reproduce import PROTOCOLS
 
+ARGS = ["--seeds", "2", "--epochs", "2", "--steps", "30", "--episodes", "1", "--workers", "2"]
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.ipynb"))
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     out = tmp_path_factory.mktemp("results")
-    result = CliRunner().invoke(
-        main, ["reproduce", "--out", str(out), "--seeds", "2", "--epochs", "2", "--steps", "30", "--episodes", "1",
-               "--workers", "2"],  # fmt: skip
-    )
+    result = CliRunner().invoke(main, ["reproduce", "--out", str(out), *ARGS])
     assert result.exit_code == 0, result.output
     return out
 
@@ -63,6 +61,26 @@ def test_transfer_sets_nominal_beside_randomized_tables(results):
     assert f"Under robobo_hardware, {safe} of 2 randomized tables crash at most 2 times per 1000 steps on every map." in report
     for task in ("obstacle_avoidance", "foraging", "predator_prey"):
         assert (results / "figures" / f"transfer_{task}.png").stat().st_size > 10_000
+
+
+def test_run_again_into_its_folder_it_takes_the_finished_work_from_there(results, tmp_path):
+    """Runs resume, and evaluations and transfer scores are kept in OUT/kept/: a rerun (after an
+    interruption, say) writes the same report from what is there."""
+    import shutil
+
+    again = tmp_path / "results"
+    shutil.copytree(results, again)
+    (kept,) = (again / "kept").glob("evaluation-predator_prey_capture-*.csv")
+    pd.read_csv(kept).assign(marker=7).to_csv(kept, index=False)  # a kept evaluation is read, not run again
+    result = CliRunner().invoke(main, ["reproduce", "--out", str(again), *ARGS])
+    assert result.exit_code == 0, result.output
+    for name in ("report.md", "evaluation_obstacle_avoidance.csv", "evaluation_foraging.csv", *(f"metrics_{t}.csv" for t in PROTOCOLS)):
+        assert (again / name).read_bytes() == (results / name).read_bytes(), name
+    chase = pd.read_csv(again / "evaluation_predator_prey.csv")
+    assert (chase.marker == 7).eq(chase.protocol == "predator_prey_capture").all()
+    pd.testing.assert_frame_equal(chase.drop(columns="marker"), pd.read_csv(results / "evaluation_predator_prey.csv"))
+    assert len(list((again / "kept" / "transfer").glob("*.csv"))) == 2 * len(list((results / "kept" / "transfer").glob("*.csv")))
+    # (the copy's run folders are other paths, so their transfer rows, which name them, are scored again)
 
 
 def test_report_opens_with_the_verdicts(results):
