@@ -330,7 +330,8 @@ def crossplay(runs, episodes, steps, seed, workers, out):
     """Play co-training's predators and prey against each other and fixed opponents.
 
     Every RUN is a finished co-training run (`marl-robobo train predator_prey_cotrain`, or
-    `predator_prey_alternating`) with snapshots of both tables. Each run's predator of every
+    `predator_prey_alternating`) with snapshots of both tables, all on one arena (the
+    two-against-two runs apart from the others). Each run's predator of every
     snapshot meets its prey of every snapshot; its final predator meets the scripted prey and
     a random one; its final prey meets a random and a Braitenberg predator; and every run's
     final predator meets every other run's final prey. Writes OUT/crossplay.csv (one row per

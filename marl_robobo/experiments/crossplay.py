@@ -127,6 +127,13 @@ def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None 
     cross-play, run again, plays only what it had not (with ``progress``, how many pairings are
     taken is said on stderr)."""
     infos = [cotraining_run(d) for d in run_dirs]
+    arenas: dict[str, list[str]] = {}
+    for info in infos:
+        arenas.setdefault(info["scenario"], []).append(info["path"])
+    if len(arenas) > 1:  # every side must meet the same pool, in the same game
+        each = "; ".join(f"{arena} ({', '.join(paths)})" for arena, paths in arenas.items())
+        raise ValueError(f"cross-play sets every run's sides against each other on one arena, and these runs play on several: "
+                         f"{each} (play each arena's runs apart)")  # fmt: skip
     jobs = []
     for info in infos:
         run, env, arena = info["path"], info["env"], info["scenario"]

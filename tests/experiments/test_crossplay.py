@@ -105,6 +105,11 @@ def test_the_command_writes_its_report_and_refuses_what_is_not_cotraining(runs, 
     assert result.exit_code == 2 and "its prey does not learn" in result.output
     result = CliRunner().invoke(main, ["crossplay", str(tmp_path), "--out", str(tmp_path / "x")])
     assert result.exit_code == 2 and "not a run folder" in result.output
+    two = tmp_path / "two_against_two"
+    train(load_protocol("predator_prey_2v2_cotrain").scaled(epochs=2, steps=10), 0, two, progress=False)
+    result = CliRunner().invoke(main, ["crossplay", runs[0], str(two), "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2 and "these runs play on several: predator_prey_learning" in result.output
+    assert not (tmp_path / "x").exists()
 
 
 def test_with_two_prey_a_capture_is_the_share_caught_and_its_time_is_until_the_last(tmp_path):
