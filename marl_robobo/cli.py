@@ -404,6 +404,8 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
         click.echo(f"runs at most {SAFE_CRASHES:g} crashes per 1000 steps on every map:\n" + safe_runs(table).round(3).to_string())
     if correlations.spearman.notna().any():
         click.echo("rank correlation of nominal and perturbed scores across runs:\n" + correlations.round(2).to_string(index=False))
+        if correlations.spearman.isna().any():
+            click.echo("(NaN: under 3 runs, or one side's scores all equal, as when every table catches every prey)")
     else:  # the CSV keeps the NaNs
         click.echo(f"rank correlation of nominal and perturbed scores across runs: none (it needs 3 runs of a task with some "
                    f"spread; the most here: {correlations.runs.max()})")  # fmt: skip
