@@ -81,7 +81,8 @@ def top_down(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
 
 
 def compose(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
-    """The RGB top-down view with every robot's camera frame stacked at its right."""
+    """The RGB top-down view with every robot's camera frame stacked at its right (a robot taken
+    out of the arena, a caught prey, has an empty panel)."""
     view = top_down(world, size, show_ir)
     frames = world.camera_frames()
     n = len(frames)
@@ -90,9 +91,13 @@ def compose(world: World, size: int = 400, show_ir: bool = True) -> np.ndarray:
     panel_w = int(round(panel_h * cam.width / cam.height))
     panel = np.full((view.shape[0], panel_w, 3), 30, np.uint8)
     for i, frame in enumerate(frames):
-        scaled = cv2.resize(frame, (panel_w - 4, panel_h - 4), interpolation=cv2.INTER_NEAREST)
-        panel[i * panel_h + 2 : (i + 1) * panel_h - 2, 2 : panel_w - 2] = scaled
-        cv2.putText(panel, world.robots[i].name, (6, i * panel_h + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        name = world.robots[i].name
+        if i in world.taken_out:  # no view: the robot is out of the arena
+            name += " (out)"
+        else:
+            scaled = cv2.resize(frame, (panel_w - 4, panel_h - 4), interpolation=cv2.INTER_NEAREST)
+            panel[i * panel_h + 2 : (i + 1) * panel_h - 2, 2 : panel_w - 2] = scaled
+        cv2.putText(panel, name, (6, i * panel_h + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return cv2.cvtColor(np.hstack((view, panel)), cv2.COLOR_BGR2RGB)
 
 

@@ -33,6 +33,17 @@ def test_compose_puts_every_camera_frame_beside_the_map(world):
     assert frame.shape[0] == view.shape[0] and frame.shape[1] > view.shape[1]
 
 
+def test_a_robot_taken_out_has_an_empty_camera_panel(world):
+    width = top_down(world, 300).shape[1]
+    before = compose(world, 300)[:, width:]
+    world.take_out(1)  # the prey
+    after = compose(world, 300)[:, width:]
+    half = after.shape[0] // 2
+    assert np.array_equal(after[:half], before[:half])  # the predator's panel as it was
+    prey_panel = after[half + 20 : -2, 2:-2]  # below its label
+    assert (prey_panel == 30).all() and not (before[half + 20 : -2, 2:-2] == 30).all()
+
+
 @pytest.mark.parametrize("suffix", [".gif", ".mp4"])
 def test_save_video(world, tmp_path, suffix):
     frames = []
