@@ -163,7 +163,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers
         table = evaluate_runs(spec, runs, steps)
         path = out / f"{spec.name}__evaluation.csv"
         table.to_csv(path, index=False)
-        click.echo("greedy evaluation, mean over episodes and seeds:\n" + _summary(table).to_string())
+        click.echo("greedy evaluation, " + _summaries(table).replace("mean over episodes:", "mean over episodes and seeds:", 1))
         if spec.task == "obstacle_avoidance":
             click.echo(_avoidance_verdict(table))
         click.echo(f"wrote {path}")
@@ -191,6 +191,31 @@ def _summary(table):
     if table["food_collected"].sum():
         columns = ["cumulative_reward", "crashes", "food_collected", "steps_to_all_food", "steps_per_food"]
     return table.groupby([*by, "scenario", "policy"])[columns].mean().round(3)
+
+
+def _team_summary(table):
+    """A chase's predators as a team, per scenario and policy: the share of the prey caught, of
+    the episodes that catch every prey, and the median steps until the last is caught (an
+    episode that leaves one free counts its length), as ``transfer`` and ``crossplay`` score."""
+    from marl_robobo.experiments.measures import chase_outcomes
+
+    by = ["table"] if "table" in table and table["table"].nunique() > 1 else []
+    episode = [k for k in ("table", "run") if k in table] + ["scenario", "policy", "episode"]
+    episodes = chase_outcomes(table, episode)
+    episodes = episodes.assign(every_prey=episodes.time_to_capture.notna().astype(float),
+                               time_to_capture=episodes.time_to_capture.fillna(episodes.steps))  # fmt: skip
+    return episodes.groupby([*by, "scenario", "policy"]).agg(
+        capture_rate=("captured", "mean"), every_prey_caught=("every_prey", "mean"), time_to_capture=("time_to_capture", "median"),
+        episodes=("captured", "size")).round(3)  # fmt: skip
+
+
+def _summaries(table) -> str:
+    """The means over episodes, and for a chase its predators' team scores."""
+    text = "mean over episodes:\n" + _summary(table).to_string()
+    if "agent" in table:
+        text += ("\nthe predators as a team (capture_rate: the share of the prey caught; time_to_capture: the median steps "
+                 "until the last is caught, an episode leaving one free counted whole):\n" + _team_summary(table).to_string())  # fmt: skip
+    return text
 
 
 def _cotraining_curves(metrics):
@@ -266,7 +291,7 @@ def evaluate(task, table_paths, policy, scenarios, protocol, held_out, episodes,
     except (QTableMismatch, KeyError) as err:
         raise click.UsageError(message_of(err)) from None
     table = pd.concat(frames, ignore_index=True)
-    click.echo("mean over episodes:\n" + _summary(table).to_string())
+    click.echo(_summaries(table))
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
         table.to_csv(out, index=False)

@@ -5,6 +5,7 @@ import sys
 
 import imageio.v3 as iio
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import main
@@ -115,6 +116,19 @@ def test_the_chase_has_a_braitenberg_baseline_that_beats_random(tmp_path):
     result = runner.invoke(main, ["render", "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey",
                                   "--steps", "5", "--size", "96", "--out", str(gif)])  # fmt: skip
     assert result.exit_code == 0 and gif.stat().st_size > 1000
+
+
+def test_a_chase_evaluation_scores_the_predators_as_a_team(tmp_path):
+    out = tmp_path / "chase.csv"
+    result = CliRunner().invoke(main, ["evaluate", "predator_prey", "--policy", "braitenberg", "--scenario", "predator_prey_2v2",
+                                       "--episodes", "6", "--steps", "40", "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "the predators as a team" in result.output
+    predators = pd.read_csv(out).query("role == 'predator'").groupby("episode")
+    caught, length = predators.prey_captured.max(), predators.steps.max()  # their episode ends at the last capture
+    team = [line for line in result.output.splitlines() if line.startswith("predator_prey_2v2 braitenberg")][-1]
+    assert [float(v) for v in team.split()[2:]] == pytest.approx([caught.mean() / 2, (caught == 2).mean(), length.median(), 6], abs=1e-3)
+    assert 0 < (caught == 2).mean() < caught.mean() / 2  # at 40 steps some episodes leave a prey free (seed 0)
 
 
 def test_the_readme_python_examples_run():
