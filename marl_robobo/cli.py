@@ -344,14 +344,25 @@ def render_map(scenario, maps, held_out, first, size, out):
     click.echo(f"wrote {out} ({maps} maps of {template.name}, seeds {start}..{start + maps - 1})")
 
 
+def _cluster_options(command):
+    """``--backend`` and ``--address``: where a command's jobs run (see
+    :mod:`marl_robobo.experiments.engine`)."""
+    from marl_robobo.experiments.engine import BACKENDS
+
+    command = click.option("--address", help="Scheduler address for --backend dask (tcp://HOST:8786) or ray (HOST:6379, or auto).")(command)
+    return click.option("--backend", type=click.Choice(BACKENDS), default="local", show_default=True,
+                        help="Local processes, or a Dask or Ray cluster.")(command)  # fmt: skip
+
+
 @main.command()
 @click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Greedy episodes per pairing.")
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: the protocol's evaluation steps.")
 @click.option("--seed", type=click.IntRange(0), default=2000, show_default=True, help="Episode seeds, the same in every pairing.")
-@click.option("--workers", type=click.IntRange(1), help="Processes to play in. Default: one per core.")
+@click.option("--workers", type=click.IntRange(1), help="Processes to play in (or local Dask workers). Default: one per core.")
+@_cluster_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("crossplay"), show_default=True)
-def crossplay(runs, episodes, steps, seed, workers, out):
+def crossplay(runs, episodes, steps, seed, workers, backend, address, out):
     """Play co-training's predators and prey against each other and fixed opponents.
 
     Every RUN is a finished co-training run (`marl-robobo train predator_prey_cotrain`, or
@@ -372,8 +383,8 @@ def crossplay(runs, episodes, steps, seed, workers, out):
 
     _check_writable(out)
     try:
-        table = play(list(runs), episodes, steps, seed, workers, keep=out / "pairings")
-    except (FileNotFoundError, ValueError) as err:
+        table = play(list(runs), episodes, steps, seed, workers, keep=out / "pairings", backend=backend, address=address)
+    except (FileNotFoundError, ValueError, ImportError) as err:
         raise click.UsageError(message_of(err)) from None
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "crossplay.csv", index=False)
@@ -392,12 +403,13 @@ def crossplay(runs, episodes, steps, seed, workers, out):
 @click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Episodes per map and profile.")
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: the protocol's evaluation steps.")
 @click.option("--seed", type=click.IntRange(0), default=1000, show_default=True)
-@click.option("--workers", type=click.IntRange(1), help="Processes to evaluate in. Default: one per core.")
+@click.option("--workers", type=click.IntRange(1), help="Processes to evaluate in (or local Dask workers). Default: one per core.")
+@_cluster_options
 @click.option("--epsilon", type=click.FloatRange(0, 1),
               help="A single-robot table takes a uniformly random action at this share of the steps. "
               "Default: its protocol's evaluation epsilon (0, greedy, unless the table is polished to dither).")  # fmt: skip
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("transfer"), show_default=True)
-def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
+def transfer(runs, profiles, episodes, steps, seed, workers, backend, address, epsilon, out):
     """Score finished runs' tables nominally and under reality profiles.
 
     Every RUN folder (of `marl-robobo train`) is evaluated on its protocol's evaluation maps,
@@ -417,8 +429,9 @@ def transfer(runs, profiles, episodes, steps, seed, workers, epsilon, out):
     profiles = list(profiles) or ["robobo_hardware", "stress"]
     _check_writable(out)
     try:
-        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon, keep=out / "runs")
-    except (KeyError, FileNotFoundError, ValueError) as err:  # a bad profile names the built-in ones itself
+        table = run(list(runs), profiles, episodes, steps, seed, workers, epsilon=epsilon, keep=out / "runs", backend=backend,
+                    address=address)  # fmt: skip
+    except (KeyError, FileNotFoundError, ValueError, ImportError) as err:  # a bad profile names the built-in ones itself
         raise click.UsageError(message_of(err)) from None
     table.to_csv(out / "transfer.csv", index=False)
     correlations = rank_correlations(table)
@@ -706,8 +719,7 @@ def measure_fov(robot, card_width, distance, colour, frames, out, profile, seed,
 @click.option("--episodes", type=click.IntRange(1), help="Evaluation episodes per map. Default: the protocol's.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), help="Default: sweeps/<protocol>.")
 @click.option("--workers", type=click.IntRange(1), help="Local processes, or local Dask workers. Default: one per core.")
-@click.option("--backend", type=click.Choice(["local", "dask", "ray"]), default="local", show_default=True)
-@click.option("--address", help="Scheduler address for --backend dask (tcp://HOST:8786) or ray (HOST:6379, or auto).")
+@_cluster_options
 def sweep(protocol, sets, seed_text, random, epochs, steps, scenarios, episodes, out, workers, backend, address):
     """Sweep settings of PROTOCOL crossed with seeds: every run an ordinary, resumable run folder.
 

@@ -116,7 +116,8 @@ def _side(tables: dict, role: str) -> dict:
 
 
 def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None = None, seed: int = 2000,
-              workers: int | None = None, progress: bool = True, keep: str | Path | None = None) -> pd.DataFrame:  # fmt: skip
+              workers: int | None = None, progress: bool = True, keep: str | Path | None = None, backend: str = "local",
+              address: str | None = None) -> pd.DataFrame:  # fmt: skip
     """Every pairing of the module docstring, one row per episode: ``kind``, the predator's and
     the prey's labels (``epoch 4``, ``wanderer 5``, ``random``, ``braitenberg``), the run and
     the opponent's run, ``captured`` (the share of the prey caught: with one prey, 0 or 1) and
@@ -125,7 +126,8 @@ def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None 
     With ``keep``, each pairing's rows are kept in that folder as it is played, and taken from
     it when the same pairing is asked for again (see :func:`kept_file`): an interrupted
     cross-play, run again, plays only what it had not (with ``progress``, how many pairings are
-    taken is said on stderr)."""
+    taken is said on stderr). ``backend`` and ``address`` run the pairings on a cluster, as
+    :func:`~marl_robobo.experiments.engine.run_jobs` takes them."""
     infos = [cotraining_run(d) for d in run_dirs]
     arenas: dict[str, list[str]] = {}
     for info in infos:
@@ -163,7 +165,7 @@ def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None 
         kept = sum(job[-1].is_file() for job in jobs)
         if kept and progress:
             print(f"{kept} of {len(jobs)} pairings already played with these settings (kept in {keep}); playing the others", file=sys.stderr)
-    frames = run_jobs(_job, jobs, workers, progress=progress, desc="cross-play", unit="pairing")
+    frames = run_jobs(_job, jobs, workers, backend, address, progress=progress, desc="cross-play", unit="pairing")
     table = pd.concat(frames, ignore_index=True)
     meta = pd.DataFrame([{"run": i["path"], "protocol": i["protocol"], "schedule": i["schedule"], "seed": i["seed"]} for i in infos])
     table = table.merge(meta, on="run", how="left")

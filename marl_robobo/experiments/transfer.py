@@ -146,10 +146,12 @@ def _transfer_rows(info: dict, profiles: list[str], episodes: int, steps: int, s
 def transfer(
     runs: list[str | Path], profiles: list[str], episodes: int = 20, steps: int | None = None, seed: int = 1000,
     workers: int | None = None, progress: bool = True, epsilon: float | None = None, keep: str | Path | None = None,
+    backend: str = "local", address: str | None = None,
 ) -> pd.DataFrame:  # fmt: skip
-    """:func:`transfer_run` for every run, in parallel over ``workers`` processes; with
-    ``keep``, each run's rows kept in that folder as it is scored, and taken from it on a rerun
-    (with ``progress``, how many are taken is said on stderr)."""
+    """:func:`transfer_run` for every run, in parallel over ``workers`` processes (or on a
+    cluster: ``backend`` and ``address`` as :func:`~marl_robobo.experiments.engine.run_jobs`
+    takes them); with ``keep``, each run's rows kept in that folder as it is scored, and taken
+    from it on a rerun (with ``progress``, how many are taken is said on stderr)."""
     realities = [load_reality(name) for name in profiles]  # a bad name fails before any work
     kept, fitted = 0, set()
     for run in runs:
@@ -166,7 +168,7 @@ def transfer(
         if kept and progress:
             print(f"{kept} of {len(runs)} runs already scored with these settings (kept in {keep}); scoring the others", file=sys.stderr)
     jobs = [(run, profiles, episodes, steps, seed, epsilon, keep) for run in runs]
-    return pd.concat(run_jobs(transfer_run, jobs, workers, progress=progress, desc="transfer"), ignore_index=True)
+    return pd.concat(run_jobs(transfer_run, jobs, workers, backend, address, progress=progress, desc="transfer"), ignore_index=True)
 
 
 def spearman(nominal: pd.Series, perturbed: pd.Series) -> float:

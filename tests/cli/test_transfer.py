@@ -139,6 +139,21 @@ def test_the_figure_says_why_a_panel_has_no_rank_correlation():
                       "capture_rate (higher is better)\nunder two: no Spearman (under 3 points)"]  # fmt: skip
 
 
+@pytest.mark.parametrize("backend", ["dask", "ray"])
+def test_on_a_cluster_the_command_scores_as_locally(tiny_runs, tmp_path, backend):
+    pytest.importorskip({"dask": "dask.distributed", "ray": "ray"}[backend])
+    runs = sorted(str(p) for p in tiny_runs.iterdir() if p.is_dir())[:2]
+    tables = []
+    for where in ("local", backend):
+        out = tmp_path / where
+        args = ["transfer", *runs, "--profile", "stress", "--episodes", "2", "--steps", "40", "--workers", "2", "--backend", where,
+                "--out", str(out)]  # fmt: skip
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 0, result.output
+        tables.append((out / "transfer.csv").read_bytes())
+    assert tables[0] == tables[1]
+
+
 def test_a_rerun_takes_the_runs_already_scored_and_scores_only_the_others(tiny_runs, tmp_path):
     runs = sorted(str(p) for p in tiny_runs.iterdir() if p.is_dir())[:2]
     out = tmp_path / "transfer"

@@ -68,6 +68,15 @@ def test_an_interrupted_crossplay_plays_again_only_the_pairings_it_had_not_kept(
     assert len(list(keep.iterdir())) == 2 * len(files)  # other settings, other pairings
 
 
+@pytest.mark.parametrize("backend", ["dask", "ray"])
+def test_on_a_cluster_the_pairings_are_played_as_locally(runs, tmp_path, backend):
+    pytest.importorskip({"dask": "dask.distributed", "ray": "ray"}[backend])
+    local = crossplay(runs[:2], episodes=1, steps=30, workers=1, progress=False)
+    played = crossplay(runs[:2], episodes=1, steps=30, workers=2, progress=False, keep=tmp_path / "kept", backend=backend)
+    pd.testing.assert_frame_equal(local, played)
+    assert len(list((tmp_path / "kept").iterdir())) == 2 * (2 * 2 + len(SCRIPTED_PREY) + 1 + 2 + 1)
+
+
 def test_the_verdict_names_a_schedule_only_when_the_interval_excludes_zero():
     def table(simultaneous, alternating):
         rows = [{"run": f"s{i}", "protocol": "c", "schedule": "simultaneous", "seed": i, "predator_capture_rate": v,
