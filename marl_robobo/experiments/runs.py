@@ -152,13 +152,15 @@ def open_run(run: RunDirectory, config: dict, resume: bool) -> dict | None:
 
 def run_digest(run_dir: str | Path, snapshots: bool = False):
     """A SHA-256 (a ``hashlib`` object, to update further) of a run's ``config.json`` and
-    tables, by name and content, with ``snapshots`` its snapshots' tables too: what a score kept
-    for the run was made from."""
+    tables, by name and content, with ``snapshots`` its snapshots' tables too, and of the
+    library's version: what a score kept for the run was made from and by."""
+    from marl_robobo import __version__
+
     run = Path(run_dir).resolve()
     files = [run / "config.json", *sorted(run.glob("q_table*.json"))]
     if snapshots:
         files += sorted(run.glob("snapshots/epoch*/q_table*.json"))
-    digest = hashlib.sha256()
+    digest = hashlib.sha256(f"marl_robobo {__version__}\0".encode())
     for path in files:
         digest.update(path.relative_to(run).as_posix().encode() + b"\0" + path.read_bytes())
     return digest

@@ -17,8 +17,8 @@ randomization: ``centre``, ``inside`` or ``outside`` (see
 :meth:`~marl_robobo.sim.reality.RealityRanges.position`).
 
 Given a folder to keep them in, each run's rows are written there as soon as the run is scored,
-under a name made from the run's config, its tables and every setting of the scoring (the
-profiles' values included): an interrupted transfer loses only the runs being scored, and a
+under a name made from the run's config, its tables, every setting of the scoring (the
+profiles' values included) and the library's version: an interrupted transfer loses only the runs being scored, and a
 rerun with the same settings takes the rows kept and scores only the others.
 """
 
@@ -99,8 +99,8 @@ def _scores(info: dict, profile: str, episodes: int, steps: int, seed: int, epsi
 def kept_file(info: dict, profiles: list[str], episodes: int, steps: int | None, seed: int, epsilon: float | None,
               keep: str | Path) -> Path:  # fmt: skip
     """Where :func:`transfer_run` keeps the rows of one run (its :func:`run_info`) in the folder
-    ``keep``: a name from the run's folder, its config and tables' files and the settings it is
-    scored with."""
+    ``keep``: a name from the run's folder, its config and tables' files, the settings it is
+    scored with and the library's version."""
     run = Path(info["path"]).resolve()
     digest = run_digest(run)
     settings = {
