@@ -54,6 +54,16 @@ def main() -> None:
     """Learn Robobo behaviours in simulation and carry them to real robots."""
 
 
+def _cluster_options(command):
+    """``--backend`` and ``--address``: where a command's jobs run (see
+    :mod:`marl_robobo.experiments.engine`)."""
+    from marl_robobo.experiments.engine import BACKENDS
+
+    command = click.option("--address", help="Scheduler address for --backend dask (tcp://HOST:8786) or ray (HOST:6379, or auto).")(command)
+    return click.option("--backend", type=click.Choice(BACKENDS), default="local", show_default=True,
+                        help="Local processes, or a Dask or Ray cluster.")(command)  # fmt: skip
+
+
 @main.command()
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("results"), show_default=True)
 @click.option("--task", "tasks", multiple=True, type=click.Choice(TASKS), help="Tasks to run; repeat for several. Default: all three.")
@@ -128,8 +138,10 @@ def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: fl
 @click.option("--steps", type=click.IntRange(1), help="Cut every epoch (and refinement rollout) to this many steps.")
 @click.option("--fresh", is_flag=True, help="Start again instead of resuming an interrupted run.")
 @click.option("--evaluate/--no-evaluate", default=True, show_default=True, help="Evaluate the greedy policy afterwards.")
-@click.option("--workers", type=click.IntRange(1), default=1, show_default=True, help="Processes to train the seeds in.")
-def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers):
+@click.option("--workers", type=click.IntRange(1), default=1, show_default=True,
+              help="Processes to train the seeds in (or local Dask workers).")  # fmt: skip
+@_cluster_options
+def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers, backend, address):
     """Train a Q-table with PROTOCOL (a built-in name or a .toml file), one run per seed.
 
     Each run goes to OUT/<protocol>__seed<N>/ (config, per-epoch metrics.csv, q_table.json);
@@ -147,8 +159,13 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers
     _check_writable(out)
     runs = []
     seeds = list(seeds or range(n_seeds))
-    jobs = [(spec, seed, out / run_dir_name(spec, seed), not fresh, workers == 1) for seed in seeds]
-    for (_, seed, run_dir, *_), metrics in zip(jobs, run_jobs(run, jobs, workers, progress=workers > 1, desc="training")):
+    here = workers == 1 and backend == "local"  # one run after another in this process, each with its own progress bar
+    jobs = [(spec, seed, out / run_dir_name(spec, seed), not fresh, here) for seed in seeds]
+    try:
+        outcomes = run_jobs(run, jobs, workers, backend, address, progress=not here, desc="training")
+    except ImportError as err:
+        raise click.UsageError(message_of(err)) from None
+    for (_, seed, run_dir, *_), metrics in zip(jobs, outcomes):
         last = metrics.iloc[-1]
         if "restart" in metrics:
             click.echo(f"{run_dir}: {metrics.restart.nunique()} restarts of {spec.total_epochs} epochs, then refined")
@@ -342,16 +359,6 @@ def render_map(scenario, maps, held_out, first, size, out):
     out.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(out), np.vstack(rows))
     click.echo(f"wrote {out} ({maps} maps of {template.name}, seeds {start}..{start + maps - 1})")
-
-
-def _cluster_options(command):
-    """``--backend`` and ``--address``: where a command's jobs run (see
-    :mod:`marl_robobo.experiments.engine`)."""
-    from marl_robobo.experiments.engine import BACKENDS
-
-    command = click.option("--address", help="Scheduler address for --backend dask (tcp://HOST:8786) or ray (HOST:6379, or auto).")(command)
-    return click.option("--backend", type=click.Choice(BACKENDS), default="local", show_default=True,
-                        help="Local processes, or a Dask or Ray cluster.")(command)  # fmt: skip
 
 
 @main.command()

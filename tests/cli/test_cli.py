@@ -131,6 +131,21 @@ def test_a_chase_evaluation_scores_the_predators_as_a_team(tmp_path):
     assert 0 < (caught == 2).mean() < caught.mean() / 2  # at 40 steps some episodes leave a prey free (seed 0)
 
 
+@pytest.mark.parametrize("backend", ["dask", "ray"])
+def test_train_on_a_cluster_gives_the_local_runs(tmp_path, backend):
+    pytest.importorskip({"dask": "dask.distributed", "ray": "ray"}[backend])
+    runner = CliRunner()
+    for where in ("local", backend):
+        args = ["train", "foraging", "--seeds", "2", "--epochs", "1", "--steps", "40", "--no-evaluate", "--workers", "2",
+                "--backend", where, "--out", str(tmp_path / where)]  # fmt: skip
+        result = runner.invoke(main, args)
+        assert result.exit_code == 0, result.output
+    for seed in (0, 1):
+        for name in ("q_table.json", "metrics.csv", "checkpoint.json"):
+            local, there = (tmp_path / where / f"foraging__seed{seed}" / name for where in ("local", backend))
+            assert local.read_bytes() == there.read_bytes(), (seed, name)
+
+
 def test_the_readme_python_examples_run():
     # Every ```python block of the README, as a user would paste it.
     import re
