@@ -26,7 +26,6 @@ interval of the difference.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -35,7 +34,7 @@ import pandas as pd
 
 from marl_robobo.analysis.stats import bootstrap, bootstrap_difference, seeds_phrase
 from marl_robobo.experiments.engine import run_jobs
-from marl_robobo.experiments.runs import RunDirectory, kept_table, load_tables, run_digest
+from marl_robobo.experiments.runs import RunDirectory, kept_path, kept_table, load_tables, run_digest
 from marl_robobo.learning import QTable
 from marl_robobo.sim import load_scenario
 
@@ -106,10 +105,9 @@ def kept_file(job: tuple, keep: str | Path, digests: dict[str, str]) -> Path:
     for path in filter(None, (run, opponent_run)):
         if path not in digests:
             digests[path] = run_digest(path, snapshots=True).hexdigest()
-    settings = [digests[run], digests.get(opponent_run, ""), kind, predator_label, prey_label,
-                repr(load_scenario(arena) if isinstance(arena, str) else arena), env, episodes, steps, seed, policy]  # fmt: skip
-    digest = hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    return Path(keep) / f"{Path(run).name}-{kind.replace(' ', '_')}-{digest}.csv"
+    settings = [kind, predator_label, prey_label, repr(load_scenario(arena) if isinstance(arena, str) else arena), env, episodes, steps,
+                seed, policy]  # fmt: skip
+    return kept_path(keep, f"{Path(run).name}-{kind.replace(' ', '_')}", [digests[run], digests.get(opponent_run, "")], settings)
 
 
 def _side(tables: dict, role: str) -> dict:

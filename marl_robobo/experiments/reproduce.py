@@ -11,8 +11,6 @@ nominally and under the ``robobo_hardware`` and ``stress`` reality profiles.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +23,7 @@ from marl_robobo.analysis.transfer import plot_transfer
 from marl_robobo.experiments import claims
 from marl_robobo.experiments.engine import run_jobs
 from marl_robobo.experiments.protocols import load_protocol
-from marl_robobo.experiments.runs import kept_table, run_dir_name, run_digest
+from marl_robobo.experiments.runs import kept_path, kept_table, run_dir_name, run_digest
 from marl_robobo.experiments.training import train
 from marl_robobo.experiments.transfer import SAFE_CRASHES, safe_runs
 from marl_robobo.experiments.transfer import summary as summary_of_transfer
@@ -90,10 +88,8 @@ def _evaluate_job(protocol_name: str, runs: list, steps: int | None, episodes: i
     protocol = load_protocol(protocol_name)
     if episodes:
         protocol = dataclasses.replace(protocol, evaluation=dataclasses.replace(protocol.evaluation, episodes=episodes))
-    digest = hashlib.sha256(json.dumps([protocol_name, steps, episodes]).encode())
-    for seed, run_dir in runs:
-        digest.update(f"{seed}\0".encode() + run_digest(run_dir).digest())
-    kept = Path(keep) / f"evaluation-{protocol_name}-{digest.hexdigest()[:16]}.csv"
+    digests = [run_digest(run_dir).hexdigest() for _, run_dir in runs]
+    kept = kept_path(keep, f"evaluation-{protocol_name}", digests, [[seed for seed, _ in runs], steps, episodes])
     return kept_table(kept, lambda: evaluate_runs(protocol, runs, steps, progress=False))
 
 

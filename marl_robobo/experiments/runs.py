@@ -166,6 +166,14 @@ def run_digest(run_dir: str | Path, snapshots: bool = False):
     return digest
 
 
+def kept_path(folder: str | Path, name: str, digests: list[str], settings) -> Path:
+    """Where a score is kept in ``folder``: ``<name>-<digest>.csv``, the digest made from the
+    runs' digests (:func:`run_digest`'s, in hex) and the JSON of ``settings``, so that another
+    run, table, version or setting names another file."""
+    digest = hashlib.sha256("\0".join(digests).encode() + b"\0" + json.dumps(settings, sort_keys=True, default=str).encode())
+    return Path(folder) / f"{name}-{digest.hexdigest()[:16]}.csv"
+
+
 def kept_table(path: Path | None, make: Callable[[], pd.DataFrame], **read_options) -> pd.DataFrame:
     """The table kept at ``path`` (a CSV, read with ``pandas.read_csv``'s ``read_options``);
     or, where none is, ``make()``'s, then kept there, whole or not at all. None: not kept."""

@@ -18,8 +18,9 @@ randomization: ``centre``, ``inside`` or ``outside`` (see
 
 Given a folder to keep them in, each run's rows are written there as soon as the run is scored,
 under a name made from the run's config, its tables, every setting of the scoring (the
-profiles' values included) and the library's version: an interrupted transfer loses only the runs being scored, and a
-rerun with the same settings takes the rows kept and scores only the others.
+profiles' values included) and the library's version: an interrupted transfer loses only the
+runs being scored, and a rerun with the same settings takes the rows kept and scores only the
+others.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from marl_robobo.experiments.measures import (
     evaluate_tables,
     task_estimates,
 )
-from marl_robobo.experiments.runs import RunDirectory, kept_table, load_tables, run_digest
+from marl_robobo.experiments.runs import RunDirectory, kept_path, kept_table, load_tables, run_digest
 from marl_robobo.sim import World, load_scenario
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
@@ -102,13 +103,11 @@ def kept_file(info: dict, profiles: list[str], episodes: int, steps: int | None,
     ``keep``: a name from the run's folder, its config and tables' files, the settings it is
     scored with and the library's version."""
     run = Path(info["path"]).resolve()
-    digest = run_digest(run)
     settings = {
         "run": str(run), "episodes": episodes, "steps": steps or info["steps"], "seed": seed,
         "epsilon": run_epsilon(info, epsilon), "profiles": [[p.name, p.values()] for p in map(load_reality, profiles)],
     }  # fmt: skip
-    digest.update(json.dumps(settings, sort_keys=True, default=list).encode())
-    return Path(keep) / f"{run.name}-{digest.hexdigest()[:16]}.csv"
+    return kept_path(keep, run.name, [run_digest(run).hexdigest()], settings)
 
 
 def transfer_run(run_dir: str | Path, profiles: list[str], episodes: int, steps: int | None = None, seed: int = 1000,
