@@ -180,7 +180,7 @@ def train(protocol, seeds, n_seeds, out, epochs, steps, fresh, evaluate, workers
         table = evaluate_runs(spec, runs, steps)
         path = out / f"{spec.name}__evaluation.csv"
         table.to_csv(path, index=False)
-        click.echo("greedy evaluation, " + _summaries(table).replace("mean over episodes:", "mean over episodes and seeds:", 1))
+        click.echo("greedy evaluation, " + _summaries(table, "episodes and seeds"))
         if spec.task == "obstacle_avoidance":
             click.echo(_avoidance_verdict(table))
         click.echo(f"wrote {path}")
@@ -198,9 +198,14 @@ def _avoidance_verdict(table) -> str:
     )
 
 
+def _by_table(table) -> list[str]:
+    """``["table"]`` where an evaluation holds several tables' episodes, to keep them apart."""
+    return ["table"] if "table" in table and table["table"].nunique() > 1 else []
+
+
 def _summary(table):
     """Means over episodes (and seeds) per scenario and policy."""
-    by = ["table"] if "table" in table and table["table"].nunique() > 1 else []
+    by = _by_table(table)
     if "agent" in table:
         columns = ["prey_captured", "steps_to_first_capture", "seen_steps", "seen_close_steps", "longest_seen_run", "cumulative_reward"]
         return table.groupby([*by, "scenario", "policy", "agent"])[columns].mean().round(3)
@@ -216,7 +221,7 @@ def _team_summary(table):
     episode that leaves one free counts its length), as ``transfer`` and ``crossplay`` score."""
     from marl_robobo.experiments.measures import chase_outcomes
 
-    by = ["table"] if "table" in table and table["table"].nunique() > 1 else []
+    by = _by_table(table)
     episode = [k for k in ("table", "run") if k in table] + ["scenario", "policy", "episode"]
     episodes = chase_outcomes(table, episode)
     episodes = episodes.assign(every_prey=episodes.time_to_capture.notna().astype(float),
@@ -226,9 +231,10 @@ def _team_summary(table):
         episodes=("captured", "size")).round(3)  # fmt: skip
 
 
-def _summaries(table) -> str:
-    """The means over episodes, and for a chase its predators' team scores."""
-    text = "mean over episodes:\n" + _summary(table).to_string()
+def _summaries(table, over: str = "episodes") -> str:
+    """The means over episodes (``over`` says what else they pool), and for a chase its
+    predators' team scores."""
+    text = f"mean over {over}:\n" + _summary(table).to_string()
     if "agent" in table:
         text += ("\nthe predators as a team (capture_rate: the share of the prey caught; time_to_capture: the median steps "
                  "until the last is caught, an episode leaving one free counted whole):\n" + _team_summary(table).to_string())  # fmt: skip
