@@ -99,7 +99,7 @@ def _job(kind: str, run: str, opponent_run: str, predator_label: str, prey_label
 def kept_file(job: tuple, keep: str | Path, digests: dict[str, str]) -> Path:
     """Where :func:`crossplay` keeps the rows of one pairing (a job of :func:`_job`) in the
     folder ``keep``: a name from its run and kind, and a digest of both runs' config, tables
-    and snapshots and the library's version (``digests``, by run, filled as needed), the arena
+    and snapshots and the library's version and code (``digests``, by run, filled as needed), the arena
     and every setting."""
     kind, run, opponent_run, predator_label, prey_label, _, _, arena, env, episodes, steps, seed, policy = job
     for path in filter(None, (run, opponent_run)):

@@ -14,6 +14,7 @@ One process at a time writes a run folder: :func:`locked` refuses a second, nami
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -150,17 +151,48 @@ def open_run(run: RunDirectory, config: dict, resume: bool) -> dict | None:
     return None
 
 
+def files_digest(root: str | Path, files) -> str:
+    """A SHA-256 (hex) of ``files`` by their paths relative to ``root`` and their content."""
+    root, digest = Path(root), hashlib.sha256()
+    for path in sorted(Path(path) for path in files):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.cache
+def code_digest() -> str:
+    """A SHA-256 (hex) of the library as installed (:func:`library_digest`), made once."""
+    import marl_robobo
+    from marl_robobo.sim.scenario import builtin_dir
+
+    return library_digest(Path(marl_robobo.__file__).parent, Path(str(builtin_dir())))
+
+
+def library_digest(package: str | Path, scenarios: str | Path) -> str:
+    """A SHA-256 (hex) of a library's modules and data files (``.py`` and ``.txt`` under
+    ``package``) and its built-in scenarios, protocols and reality profiles (``.toml`` under
+    ``scenarios``), by path and content: a development checkout changes it with every edit
+    to what makes a score, the version or not."""
+    package, scenarios = Path(package).resolve(), Path(scenarios).resolve()
+    modules = [
+        path for path in package.rglob("*")
+        if path.suffix in (".py", ".txt") and "__pycache__" not in path.parts and not path.resolve().is_relative_to(scenarios)
+    ]  # fmt: skip
+    return hashlib.sha256(f"{files_digest(package, modules)} {files_digest(scenarios, scenarios.rglob('*.toml'))}".encode()).hexdigest()
+
+
 def run_digest(run_dir: str | Path, snapshots: bool = False):
     """A SHA-256 (a ``hashlib`` object, to update further) of a run's ``config.json`` and
     tables, by name and content, with ``snapshots`` its snapshots' tables too, and of the
-    library's version: what a score kept for the run was made from and by."""
+    library's version and code (:func:`code_digest`): what a score kept for the run was made
+    from and by."""
     from marl_robobo import __version__
 
     run = Path(run_dir).resolve()
     files = [run / "config.json", *sorted(run.glob("q_table*.json"))]
     if snapshots:
         files += sorted(run.glob("snapshots/epoch*/q_table*.json"))
-    digest = hashlib.sha256(f"marl_robobo {__version__}\0".encode())
+    digest = hashlib.sha256(f"marl_robobo {__version__} {code_digest()}\0".encode())
     for path in files:
         digest.update(path.relative_to(run).as_posix().encode() + b"\0" + path.read_bytes())
     return digest

@@ -18,7 +18,7 @@ randomization: ``centre``, ``inside`` or ``outside`` (see
 
 Given a folder to keep them in, each run's rows are written there as soon as the run is scored,
 under a name made from the run's config, its tables, every setting of the scoring (the
-profiles' values included) and the library's version: an interrupted transfer loses only the
+profiles' values included) and the library's version and code: an interrupted transfer loses only the
 runs being scored, and a rerun with the same settings takes the rows kept and scores only the
 others.
 """
@@ -101,7 +101,7 @@ def kept_file(info: dict, profiles: list[str], episodes: int, steps: int | None,
               keep: str | Path) -> Path:  # fmt: skip
     """Where :func:`transfer_run` keeps the rows of one run (its :func:`run_info`) in the folder
     ``keep``: a name from the run's folder, its config and tables' files, the settings it is
-    scored with and the library's version."""
+    scored with and the library's version and code."""
     run = Path(info["path"]).resolve()
     settings = {
         "run": str(run), "episodes": episodes, "steps": steps or info["steps"], "seed": seed,
