@@ -453,14 +453,20 @@ def transfer(runs, profiles, episodes, steps, seed, workers, backend, address, e
     click.echo("median over runs:\n" + summary(table).to_string())
     if (table.task == "obstacle_avoidance").any():
         click.echo(f"runs at most {SAFE_CRASHES:g} crashes per 1000 steps on every map:\n" + safe_runs(table).round(3).to_string())
-    if correlations.spearman.notna().any():
-        click.echo("rank correlation of nominal and perturbed scores across runs:\n" + correlations.round(2).to_string(index=False))
-        if correlations.spearman.isna().any():
-            click.echo("(NaN: under 3 runs, or one side's scores all equal, as when every table catches every prey)")
-    else:  # the CSV keeps the NaNs
-        click.echo(f"rank correlation of nominal and perturbed scores across runs: none (it needs 3 runs of a task with some "
-                   f"spread; the most here: {correlations.runs.max()})")  # fmt: skip
+    click.echo(_correlation_text(correlations))
     click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
+
+
+def _correlation_text(correlations) -> str:
+    """What ``transfer`` prints of its rank correlations: the table, and why some or all are
+    NaN where they are (the CSV keeps the NaNs)."""
+    head = "rank correlation of nominal and perturbed scores across runs"
+    if correlations.spearman.isna().all():
+        return f"{head}: none (it needs 3 runs of a task with some spread; the most here: {correlations.runs.max()})"
+    text = f"{head}:\n" + correlations.round(2).to_string(index=False)
+    if correlations.spearman.isna().any():
+        text += "\n(NaN: under 3 runs, or one side's scores all equal, as when every table catches every prey)"
+    return text
 
 
 _FOV = click.FloatRange(0, 180, min_open=True, max_open=True)

@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from marl_robobo.cli import main
+from marl_robobo.cli import _correlation_text, main
 from marl_robobo.analysis.transfer import plot_transfer
-from marl_robobo.experiments.transfer import retained, safe_runs, spearman, transfer_run
+from marl_robobo.experiments.transfer import rank_correlations, retained, safe_runs, spearman, transfer_run
 from marl_robobo.sim.scenario import builtin_dir
 
 
@@ -81,6 +81,21 @@ def test_transfer_of_one_run_says_why_it_has_no_rank_correlation(tiny_runs, tmp_
     assert result.exit_code == 0, result.output
     assert "across runs: none (it needs 3 runs of a task with some spread; the most here: 1)" in result.output
     assert pd.read_csv(tmp_path / "one" / "transfer_correlation.csv").spearman.isna().all()
+
+
+def test_the_printed_rank_correlations_say_why_some_are_nan():
+    rows = [{"task": "predator_prey", "profile": "stress", "scenario": "arena", "run": run, "measure": measure,
+             "nominal": nominal, "perturbed": perturbed}
+            for run, rate, steps in (("a", 0.9, 80.0), ("b", 0.8, 95.0), ("c", 1.0, 60.0))
+            for measure, nominal, perturbed in (("capture_rate", 1.0, rate), ("time_to_capture", steps, steps * 1.5))]  # fmt: skip
+    correlations = rank_correlations(pd.DataFrame(rows))
+    text = _correlation_text(correlations)
+    assert correlations.set_index("measure").spearman.isna().to_dict() == {"capture_rate": True, "time_to_capture": False}
+    assert "time_to_capture" in text and "1.0" in text  # the correlation that is a number, printed
+    assert text.endswith("(NaN: under 3 runs, or one side's scores all equal, as when every table catches every prey)")
+    assert "NaN:" not in _correlation_text(correlations[correlations.spearman.notna()])
+    none = _correlation_text(correlations[correlations.spearman.isna()])
+    assert none.endswith(": none (it needs 3 runs of a task with some spread; the most here: 3)")
 
 
 def test_a_table_is_scored_as_its_protocol_evaluates_it_or_at_the_epsilon_given(tiny_runs, tmp_path):
