@@ -151,12 +151,17 @@ def open_run(run: RunDirectory, config: dict, resume: bool) -> dict | None:
     return None
 
 
-def files_digest(root: str | Path, files) -> str:
-    """A SHA-256 (hex) of ``files`` by their paths relative to ``root`` and their content."""
-    root, digest = Path(root), hashlib.sha256()
-    for path in sorted(Path(path) for path in files):
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()
+def _files(folder, suffixes: tuple[str, ...], prefix: str = "") -> list[tuple[str, object]]:
+    """The files under ``folder`` (a path, or an ``importlib.resources`` folder, as an
+    installed namespace package's is) whose names end in ``suffixes``, as (path below
+    ``folder``, file), compiled code's folders left out."""
+    found = []
+    for entry in folder.iterdir():
+        if entry.is_dir() and entry.name != "__pycache__":
+            found += _files(entry, suffixes, f"{prefix}{entry.name}/")
+        elif entry.is_file() and entry.name.endswith(suffixes):
+            found.append((prefix + entry.name, entry))
+    return found
 
 
 @functools.cache
@@ -165,20 +170,21 @@ def code_digest() -> str:
     import marl_robobo
     from marl_robobo.sim.scenario import builtin_dir
 
-    return library_digest(Path(marl_robobo.__file__).parent, Path(str(builtin_dir())))
+    return library_digest(Path(marl_robobo.__file__).parent, builtin_dir())
 
 
-def library_digest(package: str | Path, scenarios: str | Path) -> str:
-    """A SHA-256 (hex) of a library's modules and data files (``.py`` and ``.txt`` under
-    ``package``) and its built-in scenarios, protocols and reality profiles (``.toml`` under
-    ``scenarios``), by path and content: a development checkout changes it with every edit
-    to what makes a score, the version or not."""
-    package, scenarios = Path(package).resolve(), Path(scenarios).resolve()
-    modules = [
-        path for path in package.rglob("*")
-        if path.suffix in (".py", ".txt") and "__pycache__" not in path.parts and not path.resolve().is_relative_to(scenarios)
-    ]  # fmt: skip
-    return hashlib.sha256(f"{files_digest(package, modules)} {files_digest(scenarios, scenarios.rglob('*.toml'))}".encode()).hexdigest()
+def library_digest(package, scenarios) -> str:
+    """A SHA-256 (hex) of a library's modules and data files (``.py`` and ``.txt`` under the
+    folder ``package``, but for its ``scenarios/``) and its built-in scenarios, protocols and
+    reality profiles (``.toml`` under the folder ``scenarios``), by path and content: a
+    development checkout changes it with every edit to what makes a score, the version or not."""
+    modules = [(name, entry) for name, entry in _files(Path(package), (".py", ".txt")) if not name.startswith("scenarios/")]
+    digest = hashlib.sha256()
+    for part, files in (("modules", modules), ("scenarios", _files(scenarios, (".toml",)))):
+        digest.update(part.encode() + b"\0")
+        for name, entry in sorted(files, key=lambda item: item[0]):
+            digest.update(name.encode() + b"\0" + entry.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
 def run_digest(run_dir: str | Path, snapshots: bool = False):

@@ -21,7 +21,11 @@ def copy(tmp_path_factory):
     root = tmp_path_factory.mktemp("library")
     package, scenarios = root / "marl_robobo", root / "scenarios"
     shutil.copytree(Path(marl_robobo.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__", "scenarios"))
-    shutil.copytree(Path(str(builtin_dir())), scenarios, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    for folder in ("", "protocols", "reality"):  # the built-in files, wherever and however they are installed
+        (scenarios / folder).mkdir(parents=True, exist_ok=True)
+        for entry in (builtin_dir() / folder if folder else builtin_dir()).iterdir():
+            if entry.name.endswith(".toml"):
+                (scenarios / folder / entry.name).write_bytes(entry.read_bytes())
     return package, scenarios
 
 
