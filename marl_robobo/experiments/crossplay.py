@@ -27,14 +27,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import pandas as pd
 
 from marl_robobo.analysis.stats import bootstrap, bootstrap_difference, seeds_phrase
 from marl_robobo.experiments.engine import run_jobs
-from marl_robobo.experiments.runs import RunDirectory, kept_path, kept_table, load_tables, run_digest
+from marl_robobo.experiments.runs import RunDirectory, kept_path, kept_table, load_tables, run_digest, say_kept
 from marl_robobo.learning import QTable
 from marl_robobo.sim import load_scenario
 
@@ -166,8 +165,8 @@ def crossplay(run_dirs: list[str | Path], episodes: int = 20, steps: int | None 
         digests: dict[str, str] = {}
         jobs = [(*job, kept_file(job, keep, digests)) for job in jobs]
         kept = sum(job[-1].is_file() for job in jobs)
-        if kept and progress:
-            print(f"{kept} of {len(jobs)} pairings already played with these settings (kept in {keep}); playing the others", file=sys.stderr)
+        if progress:
+            say_kept(kept, len(jobs), "pairings", "played", keep)
     frames = run_jobs(_job, jobs, workers, backend, address, progress=progress, desc="cross-play", unit="pairing")
     table = pd.concat(frames, ignore_index=True)
     meta = pd.DataFrame([{"run": i["path"], "protocol": i["protocol"], "schedule": i["schedule"], "seed": i["seed"]} for i in infos])

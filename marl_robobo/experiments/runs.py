@@ -21,6 +21,7 @@ import os
 import re
 import shutil
 import socket
+import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -223,6 +224,13 @@ def kept_table(path: Path | None, make: Callable[[], pd.DataFrame], **read_optio
     if path is not None:
         write_text_atomic(path, table.to_csv(index=False))
     return table
+
+
+def say_kept(kept: int, total: int, things: str, done: str, keep: str | Path) -> None:
+    """Say on stderr, where some are, how many of ``total`` ``things`` a rerun takes from the
+    folder ``keep`` (``done`` with these settings), and that the others are done now."""
+    if kept:
+        print(f"{kept} of {total} {things} already {done} with these settings (kept in {keep}); the others are {done} now", file=sys.stderr)
 
 
 def jsonable(value):

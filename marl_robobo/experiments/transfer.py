@@ -26,7 +26,6 @@ others.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -40,7 +39,7 @@ from marl_robobo.experiments.measures import (
     evaluate_tables,
     task_estimates,
 )
-from marl_robobo.experiments.runs import RunDirectory, kept_path, kept_table, load_tables, run_digest
+from marl_robobo.experiments.runs import RunDirectory, kept_path, kept_table, load_tables, run_digest, say_kept
 from marl_robobo.sim import World, load_scenario
 from marl_robobo.sim.mapgen import with_held_out
 from marl_robobo.sim.reality import RealityRanges, load_reality
@@ -164,8 +163,8 @@ def transfer(
             kept += kept_file(info, profiles, episodes, steps, seed, epsilon, keep).is_file()
     if keep is not None:
         Path(keep).mkdir(parents=True, exist_ok=True)
-        if kept and progress:
-            print(f"{kept} of {len(runs)} runs already scored with these settings (kept in {keep}); scoring the others", file=sys.stderr)
+        if progress:
+            say_kept(kept, len(runs), "runs", "scored", keep)
     jobs = [(run, profiles, episodes, steps, seed, epsilon, keep) for run in runs]
     return pd.concat(run_jobs(transfer_run, jobs, workers, backend, address, progress=progress, desc="transfer"), ignore_index=True)
 
