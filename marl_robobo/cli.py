@@ -89,8 +89,9 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
 
 @main.command()
 def scenarios() -> None:
-    """List the built-in scenarios and training protocols."""
+    """List the built-in scenarios, training protocols and reality profiles."""
     from marl_robobo.experiments.protocols import builtin_protocols, load_protocol
+    from marl_robobo.sim.reality import builtin_profiles, load_reality
 
     click.echo("scenarios:")
     for name in builtin_scenarios():
@@ -98,6 +99,9 @@ def scenarios() -> None:
     click.echo("protocols (marl-robobo train PROTOCOL):")
     for name in builtin_protocols():
         click.echo(f"  {name:<28} {load_protocol(name).description}")
+    click.echo("reality profiles (--profile NAME of transfer, fake-robobo, deploy and measure-fov; or a .toml file of your own):")
+    for name in builtin_profiles():
+        click.echo(f"  {name:<28} {load_reality(name).description}")
 
 
 @main.command()

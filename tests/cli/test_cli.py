@@ -15,6 +15,8 @@ def test_scenarios_lists_the_builtins():
     result = CliRunner().invoke(main, ["scenarios"])
     assert result.exit_code == 0 and "oa_maze" in result.output and "foraging" in result.output
     assert "protocols" in result.output and "predator_prey_alternating" in result.output
+    profiles = result.output.split("reality profiles")[1]
+    assert "robobo_hardware" in profiles and "stress" in profiles and "sample-and-hold" in profiles  # with its description
 
 
 def test_every_command_shows_its_help():
