@@ -415,8 +415,8 @@ def crossplay(runs, episodes, steps, seed, workers, backend, address, out):
 
 @main.command()
 @click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--profile", "profiles", multiple=True, help="Reality profile (name or .toml); repeat for several. "
-              "Default: robobo_hardware and stress.")  # fmt: skip
+@click.option("--profile", "profiles", multiple=True, help="Reality profile (a built-in name, listed by "
+              "`marl-robobo scenarios`, or a .toml file); repeat for several. Default: robobo_hardware and stress.")  # fmt: skip
 @click.option("--episodes", type=click.IntRange(1), default=20, show_default=True, help="Episodes per map and profile.")
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: the protocol's evaluation steps.")
 @click.option("--seed", type=click.IntRange(0), default=1000, show_default=True)
