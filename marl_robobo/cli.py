@@ -10,6 +10,7 @@ import click
 from tqdm import tqdm
 
 from marl_robobo.sim import World, builtin_scenarios, load_scenario
+from marl_robobo.sim.scenario import builtin_dir
 from marl_robobo.sim.render import compose, save_video
 from marl_robobo.sim.vision import DEFAULT_THRESHOLDS
 from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
@@ -87,12 +88,37 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
     click.echo(f"wrote {report}")
 
 
+def _builtin_file(spec: str) -> str:
+    """The text of the built-in file ``[KIND:]NAME``: a scenario, protocol or reality profile."""
+    from marl_robobo.experiments.protocols import builtin_protocols
+    from marl_robobo.sim.reality import builtin_profiles
+
+    kinds = {"scenario": (builtin_scenarios, ""), "protocol": (builtin_protocols, "protocols"), "profile": (builtin_profiles, "reality")}
+    kind, _, name = spec.rpartition(":")
+    if kind and kind not in kinds:
+        raise click.BadParameter(f"expected KIND:NAME with KIND one of {', '.join(kinds)}, got {spec!r}", param_hint="--show")
+    found = [k for k, (names, _) in kinds.items() if k == (kind or k) and name in names()]
+    if not found:
+        raise click.BadParameter(f"no built-in {kind or 'scenario, protocol or profile'} named {name!r} (`marl-robobo scenarios` lists "
+                                 "them)", param_hint="--show")  # fmt: skip
+    if len(found) > 1:
+        raise click.BadParameter(f"{name!r} is a built-in {' and a '.join(found)}: give " + " or ".join(f"{k}:{name}" for k in found),
+                                 param_hint="--show")  # fmt: skip
+    folder = kinds[found[0]][1]
+    return ((builtin_dir() / folder if folder else builtin_dir()) / f"{name}.toml").read_text()
+
+
 @main.command()
-def scenarios() -> None:
-    """List the built-in scenarios, training protocols and reality profiles."""
+@click.option("--show", metavar="[KIND:]NAME", help="Print the TOML of a built-in scenario, protocol or reality profile, to start "
+              "a file of your own from (KIND: scenario, protocol or profile, for a name that is more than one).")  # fmt: skip
+def scenarios(show: str | None) -> None:
+    """List the built-in scenarios, training protocols and reality profiles, or print one's file."""
     from marl_robobo.experiments.protocols import builtin_protocols, load_protocol
     from marl_robobo.sim.reality import builtin_profiles, load_reality
 
+    if show:
+        click.echo(_builtin_file(show), nl=False)
+        return
     click.echo("scenarios:")
     for name in builtin_scenarios():
         click.echo(f"  {name:<28} {load_scenario(name).description}")

@@ -19,6 +19,29 @@ def test_scenarios_lists_the_builtins():
     assert "robobo_hardware" in profiles and "stress" in profiles and "sample-and-hold" in profiles  # with its description
 
 
+def test_scenarios_shows_a_built_in_file_to_start_from(tmp_path):
+    from marl_robobo.experiments.protocols import load_protocol
+    from marl_robobo.sim.reality import load_reality
+    from marl_robobo.sim.scenario import load_scenario, parse_scenario
+
+    result = CliRunner().invoke(main, ["scenarios", "--show", "robobo_hardware"])
+    assert result.exit_code == 0, result.output
+    mine = tmp_path / "my_robot.toml"
+    mine.write_text(result.output.replace("left_gain = 0.95", "left_gain = 0.9"))  # a user's robot, edited from it
+    assert load_reality(mine).values() == {**load_reality("robobo_hardware").values(), "actuation.left_gain": 0.9}
+    shown = CliRunner().invoke(main, ["scenarios", "--show", "protocol:foraging"])
+    path = tmp_path / "foraging.toml"
+    path.write_text(shown.output)
+    assert shown.exit_code == 0 and load_protocol(path) == load_protocol("foraging")
+    assert parse_scenario(CliRunner().invoke(main, ["scenarios", "--show", "scenario:foraging"]).output) == load_scenario("foraging")
+    for spec, error in [("foraging", "'foraging' is a built-in scenario and a protocol: give scenario:foraging or protocol:foraging"),
+                        ("atlantis", "no built-in scenario, protocol or profile named 'atlantis'"),
+                        ("profile:oa_maze", "no built-in profile named 'oa_maze'"),
+                        ("planet:oa_maze", "expected KIND:NAME with KIND one of scenario, protocol, profile")]:  # fmt: skip
+        result = CliRunner().invoke(main, ["scenarios", "--show", spec])
+        assert result.exit_code == 2 and error in result.output, result.output
+
+
 def test_every_command_shows_its_help():
     for command in [None, *main.commands]:
         result = CliRunner().invoke(main, [command, "--help"] if command else ["--help"])
