@@ -275,6 +275,24 @@ def test_a_baseline_runs_under_a_protocols_env_options(tmp_path):
     assert result.exit_code == 2 and "a protocol of foraging, not obstacle_avoidance" in result.output
 
 
+def test_evaluate_runs_under_a_reality_profile_given_as_an_env_option(tmp_path):
+    from marl_robobo.experiments.evaluation import evaluate
+    from marl_robobo.experiments.policies import BraitenbergPolicy
+
+    common = ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_obstacles", "--episodes", "2",
+              "--steps", "150"]  # fmt: skip
+    tables = {}
+    for profile in ("robobo_hardware", "nominal"):
+        result = CliRunner().invoke(main, [*common, "--env-option", f"reality={profile}", "--out", str(tmp_path / f"{profile}.csv")])
+        assert result.exit_code == 0, result.output
+        tables[profile] = pd.read_csv(tmp_path / f"{profile}.csv")
+    library = evaluate(BraitenbergPolicy(), "obstacle_avoidance", "oa_obstacles", 2, 150, env_options={"reality": "robobo_hardware"})
+    assert tables["robobo_hardware"].cumulative_reward.tolist() == library.cumulative_reward.tolist()
+    assert tables["robobo_hardware"].cumulative_reward.tolist() != tables["nominal"].cumulative_reward.tolist()
+    result = CliRunner().invoke(main, [*common, "--env-option", "reality=moon"])
+    assert result.exit_code == 2 and "no built-in reality profile named 'moon'" in result.output
+
+
 def test_a_baseline_chases_a_runs_learning_prey_as_training_evaluates_it(tmp_path):
     # predator_prey_2v2_cotrain: two predators and a prey learn; its evaluation sets the
     # baseline predators against the run's prey, and `evaluate --policy P --table RUN` does too.
