@@ -10,7 +10,7 @@ import click
 from tqdm import tqdm
 
 from marl_robobo.sim import World, builtin_scenarios, load_scenario
-from marl_robobo.sim.scenario import builtin_dir
+from marl_robobo.sim.scenario import builtin_file, builtin_names
 from marl_robobo.sim.render import compose, save_video
 from marl_robobo.sim.vision import DEFAULT_THRESHOLDS
 from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
@@ -90,22 +90,18 @@ def reproduce(out, tasks, seeds, workers, epochs, steps, episodes):
 
 def _builtin_file(spec: str) -> str:
     """The text of the built-in file ``[KIND:]NAME``: a scenario, protocol or reality profile."""
-    from marl_robobo.experiments.protocols import builtin_protocols
-    from marl_robobo.sim.reality import builtin_profiles
-
-    kinds = {"scenario": (builtin_scenarios, ""), "protocol": (builtin_protocols, "protocols"), "profile": (builtin_profiles, "reality")}
+    kinds = {"scenario": "", "protocol": "protocols", "profile": "reality"}  # and their folders among the built-in files
     kind, _, name = spec.rpartition(":")
     if kind and kind not in kinds:
         raise click.BadParameter(f"expected KIND:NAME with KIND one of {', '.join(kinds)}, got {spec!r}", param_hint="--show")
-    found = [k for k, (names, _) in kinds.items() if k == (kind or k) and name in names()]
+    found = [k for k, folder in kinds.items() if k == (kind or k) and name in builtin_names(folder)]
     if not found:
         raise click.BadParameter(f"no built-in {kind or 'scenario, protocol or profile'} named {name!r} (`marl-robobo scenarios` lists "
                                  "them)", param_hint="--show")  # fmt: skip
     if len(found) > 1:
         raise click.BadParameter(f"{name!r} is a built-in {' and a '.join(found)}: give " + " or ".join(f"{k}:{name}" for k in found),
                                  param_hint="--show")  # fmt: skip
-    folder = kinds[found[0]][1]
-    return ((builtin_dir() / folder if folder else builtin_dir()) / f"{name}.toml").read_text()
+    return builtin_file(kinds[found[0]], name).read_text()
 
 
 @main.command()

@@ -20,7 +20,7 @@ from marl_robobo.experiments.refinement import RefineSpec
 from marl_robobo.experiments.runs import SINGLE, check_plain_name
 from marl_robobo.learning.schedules import make_schedule
 from marl_robobo.sim.reality import RealityRanges, builtin_profiles, load_reality
-from marl_robobo.sim.scenario import ScenarioError, builtin_dir, builtin_scenarios, load_scenario, parse_record, read_text_file, read_toml
+from marl_robobo.sim.scenario import ScenarioError, builtin_file, builtin_names, builtin_scenarios, load_scenario, parse_record, read_text_file, read_toml
 
 ENVS = {task: cls for task, cls in ENV_CLASSES.items() if task != "predator_prey"}  # the single-robot tasks
 
@@ -139,14 +139,14 @@ class Protocol:
 
 def builtin_protocols() -> list[str]:
     """Names of the protocols shipped with the library."""
-    return sorted(p.name[: -len(".toml")] for p in (builtin_dir() / "protocols").iterdir() if p.name.endswith(".toml"))
+    return builtin_names("protocols")
 
 
 def load_protocol(name_or_path: str | Path) -> Protocol:
     """A built-in protocol by name (see ``scenarios/protocols/``) or a protocol file by path."""
     path = Path(name_or_path)
     if path.suffix != ".toml" and not path.exists():
-        candidate = builtin_dir() / "protocols" / f"{name_or_path}.toml"
+        candidate = builtin_file("protocols", name_or_path)
         if not candidate.is_file():
             known = ", ".join(builtin_protocols())
             raise KeyError(f"no built-in protocol named {str(name_or_path)!r}; choose one of {known}")

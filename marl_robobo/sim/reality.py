@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from marl_robobo.sim.geometry import IR_NAMES
-from marl_robobo.sim.scenario import Scenario, ScenarioError, bounded_field, builtin_dir, parse_record, read_text_file, read_toml
+from marl_robobo.sim.scenario import Scenario, ScenarioError, bounded_field, builtin_file, builtin_names, parse_record, read_text_file, read_toml
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,7 @@ def parse_reality(text: str, source: str = "<memory>") -> RealityProfile:
 
 def builtin_profiles() -> list[str]:
     """Names of the reality profiles shipped with the library (``scenarios/reality/``)."""
-    return sorted(p.name[: -len(".toml")] for p in (builtin_dir() / "reality").iterdir() if p.name.endswith(".toml"))
+    return builtin_names("reality")
 
 
 def load_reality(name_or_path: str | Path | RealityProfile | None) -> RealityProfile:
@@ -181,7 +181,7 @@ def load_reality(name_or_path: str | Path | RealityProfile | None) -> RealityPro
         if not path.is_file():
             raise FileNotFoundError(f"no reality profile file at {path}")
         return parse_reality(read_text_file(path, str(path)), str(path))
-    candidate = builtin_dir() / "reality" / f"{name_or_path}.toml"
+    candidate = builtin_file("reality", name_or_path)
     if not candidate.is_file():
         raise KeyError(
             f"no built-in reality profile named {str(name_or_path)!r}; choose one of {', '.join(builtin_profiles())} "

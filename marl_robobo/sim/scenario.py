@@ -464,7 +464,22 @@ def parse_scenario(text: str, source: str = "<memory>") -> Scenario:
 
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with the library."""
-    return sorted(p.name[: -len(".toml")] for p in builtin_dir().iterdir() if p.name.endswith(".toml"))
+    return builtin_names("")
+
+
+def builtin_names(folder: str) -> list[str]:
+    """Names of the built-in files in ``folder`` of :func:`builtin_dir` ("" for the scenarios,
+    "protocols" or "reality"), without their ``.toml``."""
+    return sorted(p.name[: -len(".toml")] for p in _builtin_folder(folder).iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_file(folder: str, name: str):
+    """The built-in file ``name`` (without its ``.toml``) in ``folder`` of :func:`builtin_dir`."""
+    return _builtin_folder(folder) / f"{name}.toml"
+
+
+def _builtin_folder(folder: str):
+    return builtin_dir() / folder if folder else builtin_dir()
 
 
 def builtin_dir():
@@ -506,7 +521,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not path.is_file():
             raise FileNotFoundError(f"no scenario file at {path}")
         return parse_scenario(read_text_file(path, str(path)), str(path))
-    candidate = builtin_dir() / f"{name_or_path}.toml"
+    candidate = builtin_file("", name_or_path)
     if not candidate.is_file():
         raise KeyError(
             f"no built-in scenario named {str(name_or_path)!r}; choose one of {', '.join(builtin_scenarios())} "

@@ -12,7 +12,7 @@ from marl_robobo.experiments.runs import code_digest, library_digest, run_digest
 from marl_robobo.experiments.training import train
 from marl_robobo.experiments.protocols import load_protocol
 from marl_robobo.experiments.transfer import transfer_run
-from marl_robobo.sim.scenario import builtin_dir
+from marl_robobo.sim.scenario import builtin_file, builtin_names
 
 
 @pytest.fixture(scope="module")
@@ -23,9 +23,8 @@ def copy(tmp_path_factory):
     shutil.copytree(Path(marl_robobo.__file__).parent, package, ignore=shutil.ignore_patterns("__pycache__", "scenarios"))
     for folder in ("", "protocols", "reality"):  # the built-in files, wherever and however they are installed
         (scenarios / folder).mkdir(parents=True, exist_ok=True)
-        for entry in (builtin_dir() / folder if folder else builtin_dir()).iterdir():
-            if entry.name.endswith(".toml"):
-                (scenarios / folder / entry.name).write_bytes(entry.read_bytes())
+        for name in builtin_names(folder):
+            (scenarios / folder / f"{name}.toml").write_bytes(builtin_file(folder, name).read_bytes())
     return package, scenarios
 
 
