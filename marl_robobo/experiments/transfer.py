@@ -18,9 +18,9 @@ randomization: ``centre``, ``inside`` or ``outside`` (see
 
 Given a folder to keep them in, each run's rows are written there as soon as the run is scored,
 under a name made from the run's config, its tables, every setting of the scoring (the
-profiles' values included) and the library's version and code: an interrupted transfer loses only the
-runs being scored, and a rerun with the same settings takes the rows kept and scores only the
-others.
+profiles' values included) and the library's version and code: an interrupted transfer loses
+only the runs being scored, and a rerun with the same settings takes the rows kept and scores
+only the others.
 """
 
 from __future__ import annotations
