@@ -477,11 +477,21 @@ def transfer(runs, profiles, episodes, steps, seed, workers, backend, address, e
     correlations = rank_correlations(table)
     correlations.to_csv(out / "transfer_correlation.csv", index=False)
     save_figure(plot_transfer(table), out / "transfer.png")
-    click.echo("median over runs:\n" + summary(table).to_string())
+    click.echo(_summary_text(summary(table)))
     if (table.task == "obstacle_avoidance").any():
         click.echo(f"runs at most {SAFE_CRASHES:g} crashes per 1000 steps on every map:\n" + safe_runs(table).round(3).to_string())
     click.echo(_correlation_text(correlations))
     click.echo(f"wrote {out / 'transfer.csv'}, {out / 'transfer_correlation.csv'}, {out / 'transfer.png'}")
+
+
+def _summary_text(medians) -> str:
+    """What ``transfer`` prints of its medians over runs, and what an infinite share means
+    where one is (the CSV keeps it)."""
+    text = "median over runs:\n" + medians.to_string()
+    if (medians.retained == float("inf")).any():
+        text += ("\n(inf: a run's share where it scored 0 under the profile and more nominally, on a measure where lower "
+                 "is better, such as crashes; a median is inf where half the runs or more are)")  # fmt: skip
+    return text
 
 
 def _correlation_text(correlations) -> str:

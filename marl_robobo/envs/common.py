@@ -47,7 +47,7 @@ def reality_options(reality, reality_ranges) -> tuple[RealityProfile, RealityRan
     profile = load_reality(reality)
     if isinstance(reality_ranges, RealityRanges):
         return profile, reality_ranges
-    return profile, RealityRanges.parse(reality_ranges or {}, "reality_ranges", "reality_ranges")
+    return profile, RealityRanges.parse(reality_ranges or {}, "env options", "reality_ranges")
 
 
 def draw_reality(world, task, profile: RealityProfile, ranges: RealityRanges, rng) -> tuple[object, dict[str, object]]:

@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from marl_robobo.cli import _correlation_text, main
+from marl_robobo.cli import _correlation_text, _summary_text, main
 from marl_robobo.analysis.transfer import plot_transfer
-from marl_robobo.experiments.transfer import rank_correlations, retained, safe_runs, spearman, transfer_run
+from marl_robobo.experiments.transfer import rank_correlations, retained, safe_runs, spearman, summary, transfer_run
 from marl_robobo.sim.scenario import builtin_dir
 
 
@@ -96,6 +96,18 @@ def test_the_printed_rank_correlations_say_why_some_are_nan():
     assert "NaN:" not in _correlation_text(correlations[correlations.spearman.notna()])
     none = _correlation_text(correlations[correlations.spearman.isna()])
     assert none.endswith(": none (it needs 3 runs of a task with some spread; the most here: 3)")
+
+
+def test_the_printed_medians_say_what_an_infinite_share_is():
+    # Crashes per 1000 steps, run by run (nominal, under the profile): two of three runs crash nominally and never under it.
+    rows = [{"protocol": "p", "profile": "robobo_hardware", "scenario": "oa_maze", "measure": "crashes_per_1000_steps",
+             "nominal": nominal, "perturbed": perturbed, "retained": retained(nominal, perturbed, "lower")}
+            for nominal, perturbed in ((0.5, 0.0), (1.0, 0.0), (1.0, 2.0))]  # fmt: skip
+    medians = summary(pd.DataFrame(rows))
+    assert medians.retained.tolist() == [math.inf]
+    assert _summary_text(medians).endswith("a median is inf where half the runs or more are)")
+    finite = summary(pd.DataFrame(rows[1:]).assign(perturbed=2.0, retained=0.5))
+    assert _summary_text(finite) == "median over runs:\n" + finite.to_string()
 
 
 def test_a_table_is_scored_as_its_protocol_evaluates_it_or_at_the_epsilon_given(tiny_runs, tmp_path):

@@ -518,6 +518,14 @@ def test_bad_ranges_name_the_key(ranges, key, expected):
     assert err.value.key == key and expected in str(err.value)
 
 
+def test_an_env_given_bad_ranges_names_the_option_once():
+    with pytest.raises(ScenarioError) as err:
+        ObstacleAvoidanceEnv("oa_walls", reality_ranges="stress")
+    assert str(err.value) == "env options: reality_ranges: expected a table of sections (actuation, ir, camera), got 'stress'"
+    with pytest.raises(ScenarioError, match=r"^env options: reality_ranges\.ir\.band: expected low <= high"):
+        ObstacleAvoidanceEnv("oa_walls", reality_ranges={"ir": {"band": [15.0, 0.0]}})
+
+
 def test_unknown_profile_names_the_choices():
     with pytest.raises(KeyError, match="robobo_hardware"):
         load_reality("robobo_hardwar")
