@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from marl_robobo.cli import _correlation_text, _summary_text, main
-from marl_robobo.analysis.transfer import plot_transfer
+from marl_robobo.analysis.transfer import correlation_title, plot_transfer
 from marl_robobo.experiments.transfer import rank_correlations, retained, safe_runs, spearman, summary, transfer_run
 from marl_robobo.sim.scenario import builtin_dir
 
@@ -151,8 +151,8 @@ def test_retained_share(nominal, perturbed, better, expected):
 def test_the_figure_says_why_a_panel_has_no_rank_correlation():
     """A panel where every perturbed score is equal (every table catches under the profile) or
     with under 3 tables has no Spearman; its title says which, rather than 'nan'."""
-    rows = [{"run": f"r{i}", "protocol": "p", "scenario": "s", "profile": profile, "measure": "capture_rate",
-             "better": "higher", "nominal": nominal, "perturbed": perturbed, "episodes": 20}
+    rows = [{"run": f"r{i}", "task": "predator_prey", "protocol": "p", "scenario": "s", "profile": profile,
+             "measure": "capture_rate", "better": "higher", "nominal": nominal, "perturbed": perturbed, "episodes": 20}
             for profile, pairs in (("equal", [(0.9, 1.0), (1.0, 1.0), (0.95, 1.0)]), ("ranked", [(0.9, 0.8), (1.0, 0.9), (0.95, 0.7)]),
                                    ("two", [(0.9, 0.8), (1.0, 0.9)]))
             for i, (nominal, perturbed) in enumerate(pairs)]  # fmt: skip
@@ -161,9 +161,29 @@ def test_the_figure_says_why_a_panel_has_no_rank_correlation():
     figure = plot_transfer(table)
     titles = [ax.get_title() for ax in figure.axes]
     plt.close(figure)
-    assert titles == ["capture_rate (higher is better)\nunder equal: no Spearman (a side's scores all equal)",
-                      "capture_rate (higher is better)\nunder ranked: Spearman 0.50",
-                      "capture_rate (higher is better)\nunder two: no Spearman (under 3 points)"]  # fmt: skip
+    assert titles == ["capture_rate (higher is better)\nunder equal\nno Spearman (a side's scores all equal)",
+                      "capture_rate (higher is better)\nunder ranked\nSpearman 0.50 across runs",
+                      "capture_rate (higher is better)\nunder two\nno Spearman (under 3 runs)"]  # fmt: skip
+
+
+def test_the_figure_ranks_runs_map_by_map_as_the_correlation_table_does():
+    """Points on different maps are not ranked together: here each map ranks its three runs
+    backwards under the profile, and pooled the maps' own levels would read as a correlation."""
+    levels = {"easy": 0.8, "middling": 0.5, "hard": 0.2}
+    rows = [{"run": f"r{i}", "task": "obstacle_avoidance", "protocol": "p", "scenario": scenario, "profile": "robobo_hardware",
+             "measure": "coverage", "better": "higher", "nominal": level + 0.01 * i, "perturbed": level - 0.01 * i, "episodes": 20}
+            for scenario, level in levels.items() for i in range(3)]  # fmt: skip
+    table = pd.DataFrame(rows)
+    assert spearman(table.nominal, table.perturbed) == pytest.approx(0.8)  # pooled over maps
+    correlations = rank_correlations(table)
+    assert correlations.spearman.tolist() == [-1.0, -1.0, -1.0]
+    assert correlation_title(table) == "Spearman per map: -1.00 to -1.00, median -1.00"
+    table.loc[table.scenario == "easy", "perturbed"] = 0.5  # one map's scores all equal: no Spearman there
+    assert correlation_title(table) == "Spearman per map: -1.00 to -1.00, median -1.00 (2 of 3 maps)"
+    figure = plot_transfer(table)
+    assert figure.axes[0].get_title().endswith("(2 of 3 maps)")
+    assert [text.get_text() for text in figure.legends[0].get_texts()] == list(levels)  # a marker per map
+    plt.close(figure)
 
 
 @pytest.mark.parametrize("backend", ["dask", "ray"])
