@@ -95,20 +95,20 @@ def _job(kind: str, run: str, opponent_run: str, predator_label: str, prey_label
     return kept_table(kept, rows, keep_default_na=False, na_values={"time_to_capture": [""]})
 
 
-def kept_file(job: tuple, keep: str | Path, digests: dict[str, str]) -> Path:
+def kept_file(job: tuple, keep: str | Path, digests: dict) -> Path:
     """Where :func:`crossplay` keeps the rows of one pairing (a job of :func:`_job`) in the
     folder ``keep``: a name from its run and kind, and a digest of both runs' config, tables
     and snapshots and the library's version and code, the arena and every setting. ``digests``
     holds what is made once for many pairings, filled as needed: each run's digest, by its
-    path, and each arena's text, by its name."""
+    path, and each arena's text, by ``("arena", name)`` (a key no run's path can be)."""
     kind, run, opponent_run, predator_label, prey_label, _, _, arena, env, episodes, steps, seed, policy = job
     for path in filter(None, (run, opponent_run)):
         if path not in digests:
             digests[path] = run_digest(path, snapshots=True).hexdigest()
     if isinstance(arena, str):
-        if f"arena {arena}" not in digests:
-            digests[f"arena {arena}"] = repr(load_scenario(arena))
-        arena = digests[f"arena {arena}"]
+        if ("arena", arena) not in digests:
+            digests["arena", arena] = repr(load_scenario(arena))
+        arena = digests["arena", arena]
     settings = [kind, predator_label, prey_label, arena if isinstance(arena, str) else repr(arena), env, episodes, steps, seed, policy]
     return kept_path(keep, f"{Path(run).name}-{kind.replace(' ', '_')}", [digests[run], digests.get(opponent_run, "")], settings)
 
