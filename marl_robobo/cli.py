@@ -121,7 +121,7 @@ def scenarios(show: str | None) -> None:
     click.echo("protocols (marl-robobo train PROTOCOL):")
     for name in builtin_protocols():
         click.echo(f"  {name:<28} {load_protocol(name).description}")
-    click.echo("reality profiles (--profile NAME of transfer, fake-robobo, deploy and measure-fov; or a .toml file of your own):")
+    click.echo("reality profiles (--profile NAME of transfer, rollout, fake-robobo, deploy and measure-fov; or a .toml file of your own):")
     for name in builtin_profiles():
         click.echo(f"  {name:<28} {load_reality(name).description}")
 
@@ -134,25 +134,38 @@ def scenarios(show: str | None) -> None:
 @click.option("--size", type=click.IntRange(64, 4096), default=360, show_default=True, help="Pixels along the arena's longer side.")
 @click.option("--fps", type=click.FloatRange(0, 120, min_open=True), default=10.0, show_default=True, help="Frames per second of the video.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/rollout.gif"), show_default=True)
-def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: float, out: Path) -> None:
+@click.option("--profile", default="nominal", show_default=True,
+              help="Reality profile the world runs under (a built-in name, listed by `marl-robobo scenarios`, or a .toml file).")  # fmt: skip
+def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: float, out: Path, profile: str) -> None:
     """Drive every robot of SCENARIO with the scripted wanderer and save a GIF or MP4.
 
     SCENARIO is a built-in name (see `marl-robobo scenarios`) or the path of a .toml file.
-    The video shows the top-down view with each robot's camera frame beside it.
+    The video shows the top-down view with each robot's camera frame beside it; under a
+    --profile, the robots drive, sense and see as the profile has them (the frames as the
+    phone delivers them: blurred, noisy, late or dropped).
     """
+    from marl_robobo.envs.common import ir_states
+    from marl_robobo.sim.reality import load_reality
+
     _check_video(out)
-    world = World(_load(scenario), seed=seed)
+    scenario = _load(scenario)
+    try:
+        world = World(scenario, seed=seed, reality=load_reality(profile))
+    except (KeyError, FileNotFoundError, ValueError) as err:
+        raise click.BadParameter(message_of(err), param_hint="--profile") from None
     world.reset()
     drivers = [Wanderer.level(level) for _ in world.robots]
+    ir = ir_states(world.scenario, None)  # the wanderer's threshold keeps its distance on either response curve
     frames = [compose(world, size)]
     for _ in tqdm(range(steps), desc=f"rollout {world.scenario.name}", unit="step"):
         readings = world.ir().readings
         for i, driver in enumerate(drivers):
-            world.set_wheels(i, *driver.act(readings[i], None, world.rng))
+            world.set_wheels(i, *driver.act(ir.calibrated(readings[i]), None, world.rng))
         world.step()
         frames.append(compose(world, size))
     path = save_video(frames, out, fps)
-    click.echo(f"wrote {path} ({len(frames)} frames; wanderer level {level}: {WANDERER_LEVELS[level]})")
+    under = "" if world.reality.is_nominal else f"; under {world.reality.name}"
+    click.echo(f"wrote {path} ({len(frames)} frames; wanderer level {level}: {WANDERER_LEVELS[level]}{under})")
 
 
 @main.command()

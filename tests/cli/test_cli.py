@@ -4,6 +4,7 @@ import subprocess
 import sys
 
 import imageio.v3 as iio
+import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
@@ -59,6 +60,30 @@ def test_rollout_writes_a_gif(tmp_path):
 def test_rollout_names_a_bad_scenario():
     result = CliRunner().invoke(main, ["rollout", "atlantis"])
     assert result.exit_code == 2 and "no built-in scenario named 'atlantis'" in result.output
+
+
+def test_rollout_under_a_profile_drives_and_shows_the_profiles_robot(tmp_path):
+    """Under robobo_hardware the wanderer reads the hardware curve's readings in simulated
+    units, as the environments' scripted robots do: raw, a sensor's idle floor (up to about 50)
+    is over its threshold of 20, and it would spin on the spot for ever."""
+
+    def robot_at(frame):  # the black robot's centre in the top-down view (pixels)
+        ys, xs = np.nonzero(frame[:, :120, :3].max(axis=2) < 50)
+        return np.array([xs.mean(), ys.mean()])
+
+    videos = {}
+    for profile in ("nominal", "robobo_hardware"):
+        out = tmp_path / f"{profile}.gif"
+        args = ["rollout", "oa_walls", "--steps", "40", "--size", "120", "--profile", profile, "--out", str(out)]
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 0, result.output
+        assert result.output.rstrip().endswith("under robobo_hardware)") == (profile == "robobo_hardware")
+        videos[profile] = iio.imread(out)
+    hardware = videos["robobo_hardware"]
+    assert np.linalg.norm(robot_at(hardware[-1]) - robot_at(hardware[0])) > 20  # it drove off (0.96 m; raw readings: 8 mm)
+    assert not np.array_equal(hardware[1:], videos["nominal"][1:])
+    result = CliRunner().invoke(main, ["rollout", "oa_walls", "--profile", "moon"])
+    assert result.exit_code == 2 and "--profile: no built-in reality profile named 'moon'" in result.output
 
 
 def test_builtin_scenarios_load_from_an_installed_package(tmp_path):
