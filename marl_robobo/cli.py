@@ -121,7 +121,8 @@ def scenarios(show: str | None) -> None:
     click.echo("protocols (marl-robobo train PROTOCOL):")
     for name in builtin_protocols():
         click.echo(f"  {name:<28} {load_protocol(name).description}")
-    click.echo("reality profiles (--profile NAME of transfer, rollout, fake-robobo, deploy and measure-fov; or a .toml file of your own):")
+    click.echo("reality profiles (--profile NAME of transfer, rollout, fake-robobo, deploy and measure-fov; "
+               "or a .toml file of your own):")
     for name in builtin_profiles():
         click.echo(f"  {name:<28} {load_reality(name).description}")
 
@@ -135,7 +136,7 @@ def scenarios(show: str | None) -> None:
 @click.option("--fps", type=click.FloatRange(0, 120, min_open=True), default=10.0, show_default=True, help="Frames per second of the video.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("results/rollout.gif"), show_default=True)
 @click.option("--profile", default="nominal", show_default=True,
-              help="Reality profile the world runs under (a built-in name, listed by `marl-robobo scenarios`, or a .toml file).")  # fmt: skip
+              help="Reality profile the world runs under: a built-in name (`marl-robobo scenarios` lists them) or a .toml file.")
 def rollout(scenario: str, steps: int, seed: int, level: int, size: int, fps: float, out: Path, profile: str) -> None:
     """Drive every robot of SCENARIO with the scripted wanderer and save a GIF or MP4.
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import matplotlib.pyplot as plt
-from matplotlib.lines import Line2D
 import numpy as np
 import pandas as pd
+from matplotlib.lines import Line2D
 
 from marl_robobo.experiments.transfer import rank_correlations
 
@@ -31,9 +31,8 @@ def correlation_title(cell: pd.DataFrame) -> str:
 def plot_transfer(table: pd.DataFrame):
     """One panel per measure (rows) and profile (columns): each point a run on one scenario,
     nominal score across, perturbed score up, coloured by protocol (and, with up to eight
-    scenarios, marked by scenario); on the diagonal a table
-    keeps all it had. The title gives Spearman's rank correlation across runs, map by map
-    (see :func:`correlation_title`)."""
+    scenarios, marked by scenario); on the diagonal a table keeps all it had. The title gives
+    Spearman's rank correlation across runs, map by map (see :func:`correlation_title`)."""
     measures, profiles = list(dict.fromkeys(table.measure)), list(dict.fromkeys(table.profile))
     protocols = list(dict.fromkeys(table.protocol))
     colours = dict(zip(protocols, plt.rcParams["axes.prop_cycle"].by_key()["color"] * 4))
