@@ -10,7 +10,7 @@ import click
 from tqdm import tqdm
 
 from marl_robobo.sim import World, builtin_scenarios, load_scenario
-from marl_robobo.sim.scenario import builtin_file, builtin_names
+from marl_robobo.sim.scenario import ScenarioError, builtin_file, builtin_names, read_toml
 from marl_robobo.sim.render import compose, save_video
 from marl_robobo.sim.vision import DEFAULT_THRESHOLDS
 from marl_robobo.tasks.controllers import WANDERER_LEVELS, Wanderer
@@ -304,8 +304,9 @@ def _cotraining_curves(metrics):
 @click.option("--episodes", type=click.IntRange(1), default=5, show_default=True)
 @click.option("--steps", type=click.IntRange(1), help="Steps per episode. Default: an epoch of the task (1000; predator-prey 500).")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
-@click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8, or "
-              "reality=robobo_hardware (a reality profile's name or .toml) to run under a profile.")  # fmt: skip
+@click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8, "
+              "reality=robobo_hardware (a reality profile's name or .toml) to run under a profile, or "
+              "reality_ranges='{ ir = { band = [0.0, 15.0] } }' (a TOML inline table) to draw each episode's from ranges.")  # fmt: skip
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
 @click.option("--epsilon", type=click.FloatRange(0, 1), default=0.0, show_default=True,
               help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one.")  # fmt: skip
@@ -1009,6 +1010,13 @@ def _env_options(pairs) -> dict:
         key, sep, value = pair.partition("=")
         if not sep:
             raise click.BadParameter(f"expected KEY=VALUE, got {pair!r}", param_hint="--env-option")
+        if value.lstrip()[:1] in ("{", "["):  # an inline table or array, as a protocol's TOML writes it
+            try:
+                options[key] = read_toml(f"value = {value}", "--env-option")["value"]
+            except ScenarioError:
+                raise click.BadParameter(f"{key}: expected a TOML inline table or array, such as {{ ir = {{ band = [0.0, 15.0] }} }}, "
+                                         f"got {value!r}", param_hint="--env-option") from None  # fmt: skip
+            continue
         try:
             options[key] = float(value)
         except ValueError:

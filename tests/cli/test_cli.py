@@ -318,6 +318,26 @@ def test_evaluate_runs_under_a_reality_profile_given_as_an_env_option(tmp_path):
     assert result.exit_code == 2 and "no built-in reality profile named 'moon'" in result.output
 
 
+def test_evaluate_draws_each_episode_from_ranges_given_as_a_toml_inline_table(tmp_path):
+    from marl_robobo.experiments.evaluation import evaluate
+    from marl_robobo.experiments.policies import BraitenbergPolicy
+
+    common = ["evaluate", "obstacle_avoidance", "--policy", "braitenberg", "--scenario", "oa_obstacles", "--episodes", "2",
+              "--steps", "150", "--out", str(tmp_path / "ranges.csv")]  # fmt: skip
+    text = "{ ir = { response = ['simulation', 'hardware'], band = [0.0, 15.0] }, actuation = { left_gain = [0.8, 1.0] } }"
+    result = CliRunner().invoke(main, [*common, "--env-option", f"reality_ranges={text}"])
+    assert result.exit_code == 0, result.output
+    ranges = {"ir": {"response": ["simulation", "hardware"], "band": [0.0, 15.0]}, "actuation": {"left_gain": [0.8, 1.0]}}
+    library = evaluate(BraitenbergPolicy(), "obstacle_avoidance", "oa_obstacles", 2, 150, env_options={"reality_ranges": ranges})
+    nominal = evaluate(BraitenbergPolicy(), "obstacle_avoidance", "oa_obstacles", 2, 150)
+    by_cli = pd.read_csv(tmp_path / "ranges.csv").cumulative_reward.tolist()
+    assert by_cli == library.cumulative_reward.tolist() != nominal.cumulative_reward.tolist()
+    for value, error in [("{ ir = ", "reality_ranges: expected a TOML inline table or array, such as { ir = { band = [0.0, 15.0] } }"),
+                         ("{ ir = { band = [15.0, 0.0] } }", "env options: reality_ranges.ir.band: expected low <= high")]:  # fmt: skip
+        result = CliRunner().invoke(main, [*common, "--env-option", f"reality_ranges={value}"])
+        assert result.exit_code != 0 and error in result.output, result.output
+
+
 def test_a_baseline_chases_a_runs_learning_prey_as_training_evaluates_it(tmp_path):
     # predator_prey_2v2_cotrain: two predators and a prey learn; its evaluation sets the
     # baseline predators against the run's prey, and `evaluate --policy P --table RUN` does too.
