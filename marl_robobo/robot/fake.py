@@ -132,7 +132,7 @@ def check_tables(scenario: Scenario, driven: int, tables: dict[str, QTable]) -> 
 def _hardware_only(profile):
     """The profile without what the server's clock and protocol provide themselves."""
     act = dataclasses.replace(profile.actuation, latency=0.0, period_jitter=0.0, blocking_early=0.0)
-    ir = dataclasses.replace(profile.ir, band=0.0, status_period=0.0)
+    ir = dataclasses.replace(profile.ir, band=0.0, band_scope="sensor", status_period=0.0)
     camera = dataclasses.replace(profile.camera, jpeg_quality=0, frame_delay=0, drop_probability=0.0)
     return dataclasses.replace(profile, actuation=act, ir=ir, camera=camera)
 
@@ -158,7 +158,8 @@ class FakeRobobo:
         self.index = self.world.robot(driven).index  # the robot the wire drives
         self.roles = [spec.role for spec in scenario.robots]  # each robot's: "agent", "predator" or "prey"
         self._others = self._other_robots(tables or {}, seed)
-        self._others_ir = IRReporting(self.profile.ir.band, self.profile.ir.status_period)  # what the others read
+        ir = self.profile.ir
+        self._others_ir = IRReporting(ir.band, ir.status_period, ir.band_scope)  # what the others read
         self._rng = np.random.default_rng((seed, 1))  # the scripted robots' own draws
         self._phone = self._phone_camera(frame_size, fov_deg)
         self.host, self.speed, self.faults, self.password, self.fps = host, speed, faults, password, fps

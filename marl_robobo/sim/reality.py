@@ -11,7 +11,9 @@ how a robot differs from the nominal simulator, in three sections:
   about 100 ms before its end, so the next command replaces it that much sooner);
 - ``[ir]``: the response curve, a gain and offset per sensor (a common value and a spread drawn
   per episode), noise that grows with distance, the robot's reporting (a reading changes only
-  when the sensed value moves by more than ``band`` units, checked every ``status_period``),
+  when the sensed value moves by more than ``band`` units, checked every ``status_period``:
+  with ``band_scope = "status"``, as the robot does, a status that one reading's move sends
+  refreshes all eight; with ``"sensor"``, each reading waits for its own),
   dead and stuck sensors, integer readings; every reading is clipped to the largest the
   response can give;
 - ``[camera]``: hue shift, saturation and exposure gain, blur, pixel noise, JPEG compression, a
@@ -72,6 +74,9 @@ class IRReality:
     noise_far: float = bounded_field(0.0, 0.0, 1.0)  # relative noise std at the range limit (and with nothing in range)
     noise_abs: float = bounded_field(0.0, 0.0, 1000.0)  # reading units, std of noise added to every reading
     band: float = bounded_field(0.0, 0.0, 1000.0)  # reading units: a reading is updated only when it moves by more
+    # "sensor": each reading waits until it moved past the band; "status": the robot's reporting,
+    # where one reading's move sends a status that carries (and refreshes) all eight
+    band_scope: Literal["sensor", "status"] = "sensor"
     status_period: float = bounded_field(0.0, 0.0, 10.0)  # s between IR statuses; 0: a fresh one every control step
     dead: tuple[str, ...] = ()  # sensors that always read 0
     stuck: tuple[str, ...] = ()  # sensors that hold their first reading of the episode
@@ -355,13 +360,29 @@ def _hold_moved(values, held, band):
                 held[i, j] = values[i, j]
 
 
+@njit(cache=True)
+def _hold_status(values, held, band):
+    """Sample and hold as the robot reports: a robot's held readings all take the new values
+    when any one of them moved by more than ``band`` (the status that move sends carries all)."""
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            if abs(values[i, j] - held[i, j]) > band:
+                held[i, :] = values[i, :]
+                break
+
+
 class IRReporting:
     """The robot's IR reporting: a status every ``status_period`` s (0: at every reading), in
-    which each sensor's reported value takes its sensed value only when that moved by more than
-    ``band`` units since it was last reported; the first status reports every reading."""
+    which a sensor's reported value takes its sensed value only when a reading moved by more
+    than ``band`` units since it was last reported: with ``scope`` ``"status"`` any of the
+    robot's eight (then all eight take theirs, as the robot's status carries them all), with
+    ``"sensor"`` the sensor's own. The first status reports every reading."""
 
-    def __init__(self, band: float, status_period: float):
+    def __init__(self, band: float, status_period: float, scope: str = "sensor"):
+        if scope not in ("sensor", "status"):
+            raise ValueError(f"the IR band's scope is 'sensor' or 'status', got {scope!r}")
         self.band, self.status_period = band, status_period
+        self._hold = _hold_status if scope == "status" else _hold_moved
         self._held: np.ndarray | None = None
         self._next_status = 0.0
 
@@ -375,7 +396,7 @@ class IRReporting:
         if self._held is None:
             self._held = values
         elif status:
-            _hold_moved(values, self._held, self.band)
+            self._hold(values, self._held, self.band)
         if self.status_period and status:
             self._next_status = (math.floor(time / self.status_period + 1e-9) + 1) * self.status_period
         return self._held.copy()
@@ -401,7 +422,7 @@ class RealityEpisode:
         self._any_stuck = bool(self.stuck.any())
         self._no_normals = np.zeros((1, *shape))  # stands in for draws a profile does not make
         self._first_ir: np.ndarray | None = None
-        self._reporting = IRReporting(ir.band, ir.status_period)
+        self._reporting = IRReporting(ir.band, ir.status_period, ir.band_scope)
         self._frames: list[deque] = [deque(maxlen=profile.camera.frame_delay + 1) for _ in range(n_robots)]
         self._delivered: list[np.ndarray | None] = [None] * n_robots
         self._noise = NoiseBank(profile.camera.pixel_noise, rng)  # the episode's noise frames

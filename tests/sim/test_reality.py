@@ -92,7 +92,10 @@ LONE_VALUES = {
                "jpeg_quality": 50, "frame_delay": 1, "drop_probability": 0.5, "tilt_offset_deg": 5.0},
 }  # fmt: skip
 RECORDS = {"actuation": ActuationReality, "ir": IRReality, "camera": CameraReality}
-FIELDS = [(section, f.name) for section, record in RECORDS.items() for f in dataclasses.fields(record)]
+#: Fields that say how another works, and change nothing alone: each is tested with it below.
+QUALIFIERS = {("ir", "band_scope")}
+FIELDS = [(section, f.name) for section, record in RECORDS.items() for f in dataclasses.fields(record)
+          if (section, f.name) not in QUALIFIERS]  # fmt: skip
 # Slow turns both ways (one under a 15-unit dead zone), a push into the red cylinder (past a
 # saturation of 50), a stop and a reverse: the IR readings and the frames change at every step.
 SWEEP = [(10, -10), (10, -10), (-20, 20), (-20, 20), (-20, 20), (60, 70), (0, 0), (-60, -60), (25, -25), (25, -25)]
@@ -234,6 +237,24 @@ def test_the_band_holds_a_reading_until_it_moves_by_more_than_it():
         readings = np.full((1, 8), value)
         reported.append(episode.ir(readings, np.full((1, 8), 0.05), 0.0)[0, 0])
     assert reported == [100.0, 100.0, 100.0, 116.0, 116.0, 100.0]
+
+
+def test_a_status_scope_band_refreshes_every_reading_when_one_moves_past_it():
+    """As the robot reports: a status goes out when any reading moved by more than the band,
+    and it carries all eight; with the sensor scope each reading waits for its own move."""
+    moves = [(0.0, 0.0), (10.0, 0.0), (10.0, 20.0), (14.0, 20.0), (14.0, 40.0)]  # (sensor 0, sensor 1) above 100
+    for scope, expected in (("status", [100.0, 100.0, 110.0, 110.0, 114.0]), ("sensor", [100.0, 100.0, 100.0, 100.0, 100.0])):
+        episode = RealityEpisode(profile(ir={"band": 15.0, "band_scope": scope}), 2, np.random.default_rng(0), 1000.0, 0.2)
+        reported = []
+        for first, second in moves:
+            readings = np.full((2, 8), 100.0)
+            readings[0, :2] = 100.0 + first, 100.0 + second  # robot 1 keeps still: its readings stay as they were
+            held = episode.ir(readings, np.full((2, 8), 0.05), 0.0)
+            assert (held[1] == 100.0).all()
+            reported.append(held[0, 0])
+        assert reported == expected, scope
+    with pytest.raises(ScenarioError, match=r"^robot\.toml: ir\.band_scope: expected one of"):
+        parse_reality('name = "robot"\n[ir]\nband = 15.0\nband_scope = "robot"\n', "robot.toml")
 
 
 def test_the_band_holds_readings_in_the_world(make_scenario):
