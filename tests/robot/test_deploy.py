@@ -242,9 +242,10 @@ def test_the_fake_drives_the_robot_it_is_told_and_a_table_drives_a_learning_oppo
 
 
 def test_the_fakes_other_robots_read_their_ir_as_the_robot_reports_it():
-    """A table-driven opponent reads its IR as the environment's robots do under the profile:
-    each sensor's reading holds until what it senses moves by more than the 15-unit band, and
-    the sensed readings (noisy, so they move by a unit or two every step) would not."""
+    """A table-driven opponent reads its IR as the environment's robots do under the profile,
+    and as the robot reports: its eight readings hold until one of them senses a move of more
+    than the 15-unit band, and then all eight are refreshed, as the robot's status carries them
+    all; the sensed readings (noisy, so they move by a unit or two every step) would not."""
     fake = FakeRobobo("predator_prey_learning", seed=0, driven="prey_0", tables={"predator_0": pursuit_table()})
     dt, substeps = fake.world.scenario.physics.dt, fake.world.scenario.physics.substeps
     controller, read, sensed = fake._others[0], [], []
@@ -260,9 +261,14 @@ def test_the_fakes_other_robots_read_their_ir_as_the_robot_reports_it():
         fake._step(dt)
     read, sensed = np.array(read), np.array(sensed)
     assert len(read) == 100
-    moves = np.abs(np.diff(read, axis=0))
-    assert ((moves == 0) | (moves > 15)).all()  # a reading holds, or it jumps past the band
-    assert (np.abs(read - sensed) <= 15).all()  # and never lags what is sensed by more than the band
+    held = (read[1:] == read[:-1]).all(axis=1)
+    refreshed = (read[1:] == sensed[1:]).all(axis=1)
+    assert (held | refreshed).all()  # all eight hold, or all eight take what is sensed
+    passed = np.abs(sensed[1:] - read[:-1]).max(axis=1) > 15
+    assert (refreshed[~held] == passed[~held]).all() and (passed <= ~held).all()  # a status exactly when one moved past the band
+    assert (np.abs(read - sensed) <= 15).all()  # so no reading lags what is sensed by more than the band
+    within = (np.abs(sensed[1:] - read[:-1]) > 0) & (np.abs(sensed[1:] - read[:-1]) <= 15)
+    assert within[~held].any()  # a status refreshes readings that moved less than the band too
     small = np.abs(np.diff(sensed, axis=0))
     assert ((small > 0) & (small <= 15)).mean() > 0.2  # the sensed readings move within the band all the time
 
