@@ -306,7 +306,8 @@ def _cotraining_curves(metrics):
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
 @click.option("--env-option", "env_options", multiple=True, help="KEY=VALUE passed to the environment, e.g. ir_threshold=8, "
               "reality=robobo_hardware (a reality profile's name or .toml) to run under a profile, or "
-              "reality_ranges='{ ir = { band = [0.0, 15.0] } }' (a TOML inline table) to draw each episode's from ranges.")  # fmt: skip
+              "reality_ranges='{ ir = { band = [0.0, 15.0] } }' (a TOML inline table) to draw each episode's "
+              "profile from ranges.")  # fmt: skip
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics table (CSV) here.")
 @click.option("--epsilon", type=click.FloatRange(0, 1), default=0.0, show_default=True,
               help="A learned table takes a uniformly random action at this share of the steps instead of its greedy one.")  # fmt: skip
