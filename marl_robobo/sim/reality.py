@@ -352,23 +352,17 @@ def _sensed_ir(
 
 
 @njit(cache=True)
-def _hold_moved(values, held, band):
-    """Sample and hold: a held reading takes the new value only when it moved by more than ``band``."""
+def _hold_moved(values, held, band, whole):
+    """Sample and hold: a held reading takes the new value only when it moved by more than
+    ``band``; with ``whole``, as the robot reports, all of a robot's held readings take theirs
+    when any one of them did (the status that move sends carries them all)."""
     for i in range(values.shape[0]):
         for j in range(values.shape[1]):
             if abs(values[i, j] - held[i, j]) > band:
+                if whole:
+                    held[i, :] = values[i, :]
+                    break
                 held[i, j] = values[i, j]
-
-
-@njit(cache=True)
-def _hold_status(values, held, band):
-    """Sample and hold as the robot reports: a robot's held readings all take the new values
-    when any one of them moved by more than ``band`` (the status that move sends carries all)."""
-    for i in range(values.shape[0]):
-        for j in range(values.shape[1]):
-            if abs(values[i, j] - held[i, j]) > band:
-                held[i, :] = values[i, :]
-                break
 
 
 class IRReporting:
@@ -382,7 +376,7 @@ class IRReporting:
         if scope not in ("sensor", "status"):
             raise ValueError(f"the IR band's scope is 'sensor' or 'status', got {scope!r}")
         self.band, self.status_period = band, status_period
-        self._hold = _hold_status if scope == "status" else _hold_moved
+        self._whole = scope == "status"
         self._held: np.ndarray | None = None
         self._next_status = 0.0
 
@@ -396,7 +390,7 @@ class IRReporting:
         if self._held is None:
             self._held = values
         elif status:
-            self._hold(values, self._held, self.band)
+            _hold_moved(values, self._held, self.band, self._whole)
         if self.status_period and status:
             self._next_status = (math.floor(time / self.status_period + 1e-9) + 1) * self.status_period
         return self._held.copy()
